@@ -1,0 +1,5 @@
+import sys
+
+from fascdf.cli import main
+
+sys.exit(main())

@@ -1,0 +1,151 @@
+"""Command line: fascdf build | run | explain | compare."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from fascdf.errors import UserError
+
+EXIT_USAGE = 2
+
+
+def _progress_bar(total: int, quiet: bool):
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr)
+
+    def update(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+
+    return update, bar.close
+
+
+def command_build(args: argparse.Namespace) -> int:
+    from fascdf.build import build_all
+
+    for path in build_all(Path(args.out)):
+        print(f"built {path}")
+    return 0
+
+
+def _load(args: argparse.Namespace):
+    from fascdf.scenario import load_scenario
+    from fascdf.system import assemble, parse_overrides
+
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step)
+
+
+def resolve_scenario(text: str) -> Path:
+    """A path, or the name of a scenario in ./scenarios (paper_sim_d2 -> scenarios/paper_sim_d2.toml)."""
+    path = Path(text)
+    if path.is_file():
+        return path
+    for candidate in (Path("scenarios") / f"{text}.toml", Path("scenarios") / text, path.with_suffix(".toml")):
+        if candidate.is_file():
+            return candidate
+    return path
+
+
+def command_run(args: argparse.Namespace) -> int:
+    from fascdf.master import run_system
+    from fascdf.results import compute_indexes, metrics_document, write_figures, write_metrics, write_signals_csv
+
+    system = _load(args)
+    for warning in system.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    out = Path(args.out) if args.out else Path("results") / system.scenario.name
+    out.mkdir(parents=True, exist_ok=True)
+    progress, close = _progress_bar(system.steps, args.quiet)
+    try:
+        result = run_system(system, progress)
+    finally:
+        close()
+    indexes = compute_indexes(system, result)
+    write_signals_csv(out / "signals.csv", result)
+    write_metrics(out / "metrics.json", metrics_document(system, result, indexes))
+    if result.completed and not args.no_figures:
+        write_figures(out / "figures", system, result)
+    if not args.quiet:
+        for key, value in indexes.items():
+            print(f"{key:>12} = {value:.6g}" if value is not None else f"{key:>12} = n/a")
+        rtf = result.steps_done * system.step / result.wall_time if result.wall_time else float("nan")
+        print(f"{result.steps_done} steps in {result.wall_time:.2f} s (real-time factor {rtf:.2f}); results in {out}")
+    if not result.completed:
+        print(f"error: {result.error}; results so far are in {out} (metrics.json says completed: false)",
+              file=sys.stderr)
+        return 130 if result.error and result.error.startswith("interrupted") else 1
+    return 0
+
+
+def command_explain(args: argparse.Namespace) -> int:
+    system = _load(args)
+    print(f"scenario {system.scenario.name}: {system.steps} steps of {system.step:g} s "
+          f"from {system.start_time:g} s to {system.stop_time:g} s")
+    print(system.schedule.explain())
+    for warning in system.warnings:
+        print(f"warning: {warning}")
+    return 0
+
+
+def command_compare(args: argparse.Namespace) -> int:
+    documents = []
+    for folder in (args.dir_a, args.dir_b):
+        path = Path(folder) / "metrics.json"
+        try:
+            documents.append(json.loads(path.read_text()))
+        except FileNotFoundError:
+            raise UserError(path, "", "no metrics.json here", "give a folder written by `fascdf run`") from None
+        except json.JSONDecodeError as error:
+            raise UserError(path, "", f"not valid JSON ({error})") from None
+    a, b = documents
+    keys = [k for k in a if k != "run" and k in b]
+    print(f"{'index':>12}  {'A':>12}  {'B':>12}  {'A vs B':>9}")
+    for key in keys:
+        va, vb = a[key], b[key]
+        change = f"{(va - vb) / vb * 100:+.2f}%" if isinstance(va, float) and isinstance(vb, float) and vb else "n/a"
+        print(f"{key:>12}  {va:>12.6g}  {vb:>12.6g}  {change:>9}")
+    print(f"A = {args.dir_a}, B = {args.dir_b}; the change is (A - B) / B, as Section 5.2 compares the cases")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="fascdf", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+    build = sub.add_parser("build", help="build the FMUs into fmus/")
+    build.add_argument("--out", default="fmus", help="output folder (default fmus/)")
+    build.set_defaults(func=command_build)
+    for name, func, text in (("run", command_run, "run a scenario"),
+                             ("explain", command_explain, "print the co-simulation schedule")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("scenario", help="scenario file, or a name in scenarios/")
+        p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter")
+        p.add_argument("--stop-time", type=float, default=None)
+        p.add_argument("--step", type=float, default=None)
+        if name == "run":
+            p.add_argument("--out", default=None, help="results folder (default results/<scenario>/)")
+            p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+            p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+        p.set_defaults(func=func)
+    compare = sub.add_parser("compare", help="compare the indexes of two runs")
+    compare.add_argument("dir_a")
+    compare.add_argument("dir_b")
+    compare.set_defaults(func=command_compare)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

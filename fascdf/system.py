@@ -1,0 +1,189 @@
+"""Assemble a scenario into a checked system: interfaces, parameter values, wiring, schedule."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from fascdf.errors import UserError
+from fascdf.fmi import FmuInterface, Variable, read_interface
+from fascdf.indexes import IndexExpressionError, signals_used
+from fascdf.scenario import Connection, Scenario, check_time_grid, split_reference
+from fascdf.schedule import Schedule, ScheduleError, build_schedule
+
+SETTABLE = ("parameter", "input")
+
+
+@dataclass(frozen=True)
+class System:
+    scenario: Scenario
+    interfaces: dict[str, FmuInterface]
+    parameters: dict[str, dict[str, Any]]      # component -> variable -> typed value
+    overrides: dict[str, Any]                 # "component.variable" -> value given with --set
+    schedule: Schedule
+    steps: int
+    step: float
+    start_time: float
+    stop_time: float
+    recorded: list[str]                       # "component.variable" of recorded outputs
+    warnings: list[str]
+
+
+def coerce_value(var: Variable, value: Any, where: str, field: str) -> Any:
+    """Check and convert a value to the variable's own type and range."""
+    kind = var.type
+    text = isinstance(value, str)
+    try:
+        if kind == "Real":
+            if isinstance(value, bool):
+                raise ValueError
+            result: Any = float(value)
+            if not math.isfinite(result):
+                raise ValueError
+        elif kind in ("Integer", "Enumeration"):
+            if isinstance(value, bool) or (isinstance(value, float) and not value.is_integer()):
+                raise ValueError
+            result = int(value) if not text else int(value.strip())
+        elif kind == "Boolean":
+            if text and value.strip().lower() in ("true", "1", "false", "0"):
+                result = value.strip().lower() in ("true", "1")
+            elif isinstance(value, bool):
+                result = value
+            else:
+                raise ValueError
+        else:
+            if not isinstance(value, str):
+                raise ValueError
+            result = value
+    except ValueError:
+        raise UserError(where, field, f"{value!r} is not a valid {kind} value for {var.name}",
+                        f"give a {kind.lower()}") from None
+    if kind in ("Real", "Integer") and var.minimum is not None and result < var.minimum:
+        raise UserError(where, field, f"{result} is below the minimum {var.minimum} of {var.name}")
+    if kind in ("Real", "Integer") and var.maximum is not None and result > var.maximum:
+        raise UserError(where, field, f"{result} is above the maximum {var.maximum} of {var.name}")
+    return result
+
+
+def _variable(interfaces: dict[str, FmuInterface], component: str, variable: str, where: str,
+              field: str) -> Variable:
+    if component not in interfaces:
+        raise UserError(where, field, f"unknown component {component!r}",
+                        f"use one of {', '.join(interfaces)}")
+    var = interfaces[component].variables.get(variable)
+    if var is None:
+        raise UserError(where, field, f"{component} has no variable {variable!r}",
+                        f"see `fascdf explain` or the FMU's modelDescription.xml")
+    return var
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise UserError("--set", item, "must be component.variable=value", 'e.g. --set "observer.alpha=3"')
+        key, value = item.split("=", 1)
+        out[key.strip()] = value.strip()
+    return out
+
+
+def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
+             stop_time: float | None = None, step: float | None = None) -> System:
+    """Read every FMU and check the scenario against them. Raises UserError."""
+    where = str(scenario.path)
+    interfaces = {name: read_interface(c.fmu, where, f"components.{name}.fmu")
+                  for name, c in scenario.components.items()}
+    parameters: dict[str, dict[str, Any]] = {name: {} for name in interfaces}
+    for name, component in scenario.components.items():
+        for key, value in component.parameters.items():
+            field = f"components.{name}.parameters.{key}"
+            var = _variable(interfaces, name, key, where, field)
+            if var.causality not in SETTABLE:
+                raise UserError(where, field, f"{name}.{key} is an {var.causality}, it cannot be set",
+                                "set parameters or inputs only")
+            parameters[name][key] = coerce_value(var, value, where, field)
+    typed_overrides: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        component, variable = split_reference(key, "--set", key)
+        var = _variable(interfaces, component, variable, "--set", key)
+        if var.causality not in SETTABLE:
+            raise UserError("--set", key, f"{key} is an {var.causality}, it cannot be set",
+                            "set parameters or inputs only")
+        typed = coerce_value(var, value, "--set", key)
+        parameters[component][variable] = typed
+        typed_overrides[key] = typed
+    warnings = _check_connections(scenario.connections, interfaces, where)
+    try:
+        schedule = build_schedule(interfaces, scenario.connections)
+    except ScheduleError as error:
+        raise UserError(where, "connections", str(error)) from None
+    start = scenario.start_time
+    stop = scenario.stop_time if stop_time is None else stop_time
+    h = scenario.step if step is None else step
+    steps = check_time_grid(start, stop, h, where if stop_time is None and step is None else "--stop-time/--step")
+    recorded = _recorded_signals(scenario, interfaces, where)
+    for key, expression in scenario.indexes.items():
+        try:
+            used = signals_used(expression)
+        except IndexExpressionError as error:
+            raise UserError(where, f"indexes.{key}", str(error)) from None
+        for name in used:
+            if name not in recorded:
+                raise UserError(where, f"indexes.{key}", f"uses {name}, which is not recorded",
+                                "add it to record.signals")
+    return System(scenario, interfaces, parameters, typed_overrides, schedule, steps, h, start,
+                  start + steps * h, recorded, warnings)
+
+
+def _check_connections(connections: list[Connection], interfaces: dict[str, FmuInterface],
+                       where: str) -> list[str]:
+    targets: dict[tuple[str, str], int] = {}
+    for i, c in enumerate(connections):
+        field = f"connections[{i}] ({c})"
+        src = _variable(interfaces, *c.source, where, field)
+        dst = _variable(interfaces, *c.target, where, field)
+        if src.causality != "output":
+            raise UserError(where, field, f"source {c.source[0]}.{c.source[1]} is an {src.causality}, not an output",
+                            "connect an output to an input")
+        if dst.causality != "input":
+            raise UserError(where, field, f"target {c.target[0]}.{c.target[1]} is an {dst.causality}, not an input",
+                            "connect an output to an input")
+        if src.type != dst.type:
+            raise UserError(where, field, f"type mismatch: {src.type} output to {dst.type} input")
+        if src.type != "Real":
+            raise UserError(where, field, f"only Real connections are supported, this is {src.type}")
+        if c.target in targets:
+            raise UserError(where, field, f"input {c.target[0]}.{c.target[1]} is already connected "
+                            f"(connections[{targets[c.target]}])", "connect each input once")
+        targets[c.target] = i
+        if src.unit and dst.unit and src.unit != dst.unit and c.scale == 1.0:
+            raise UserError(where, field, f"unit mismatch: {c.source[0]}.{c.source[1]} is in {src.unit}, "
+                            f"{c.target[0]}.{c.target[1]} in {dst.unit}",
+                            "give the conversion as {connect = ..., scale = FACTOR}")
+    warnings = []
+    for name, interface in interfaces.items():
+        for input_name in interface.inputs():
+            if (name, input_name) not in targets:
+                warnings.append(f"{where}: input {name}.{input_name} is not connected; it keeps its start value")
+    return warnings
+
+
+def _recorded_signals(scenario: Scenario, interfaces: dict[str, FmuInterface], where: str) -> list[str]:
+    recorded: list[str] = []
+    for item in scenario.record_signals:
+        if item == "*":
+            names = [f"{c}.{o}" for c, i in interfaces.items() for o in i.outputs()]
+        else:
+            component, variable = split_reference(item, where, "record.signals")
+            if variable == "*":
+                if component not in interfaces:
+                    raise UserError(where, "record.signals", f"unknown component {component!r}")
+                names = [f"{component}.{o}" for o in interfaces[component].outputs()]
+            else:
+                var = _variable(interfaces, component, variable, where, "record.signals")
+                if var.causality != "output" or var.type != "Real":
+                    raise UserError(where, "record.signals", f"{item} is not a Real output", "record Real outputs")
+                names = [item]
+        recorded.extend(n for n in names if n not in recorded
+                        and interfaces[n.split(".", 1)[0]].variables[n.split(".", 1)[1]].type == "Real")
+    return recorded

@@ -1,0 +1,53 @@
+"""FMI variables of the manipulator model shared by the blocks' interfaces."""
+from __future__ import annotations
+
+from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec, array_names
+from fascdf_common.manipulator import ManipulatorParameters
+
+#: Largest disturbance model the FMU carries; q selects the leading q x q block.
+Q_MAX = 4
+PAPER_W = {(1, 2): 1.0, (2, 1): -1.0}
+PAPER_S = {2: 1.0}
+PAPER_MU0 = {1: 1.0, 2: -1.0}
+
+
+def physical_parameters() -> list[VariableSpec]:
+    """a, sigma, M, g, l of (30), shared by the three blocks' interfaces."""
+    return [
+        VariableSpec("a", "parameter", 0.03, "Rotational inertia of the link", "kg.m2"),
+        VariableSpec("sigma", "parameter", 0.12, "Damping coefficient", "N.m.s/rad"),
+        VariableSpec("M", "parameter", 0.1, "Link mass", "kg"),
+        VariableSpec("g", "parameter", 9.8, "Gravitational acceleration", "m/s2"),
+        VariableSpec("l", "parameter", 0.15, "Distance from the joint axis to the centre of mass", "m"),
+    ]
+
+
+def disturbance_model_parameters(with_mu0: bool) -> list[VariableSpec]:
+    """q and the exosystem (16) W, S (and mu0), default the paper's sinusoid (48)."""
+    specs = [VariableSpec("q", "parameter", 2, f"Dimension of the disturbance model (16), 1..{Q_MAX}")]
+    for name in array_names("W", (Q_MAX, Q_MAX)):
+        i, j = (int(k) for k in name[2:-1].split(","))
+        specs.append(VariableSpec(name, "parameter", PAPER_W.get((i, j), 0.0),
+                                  f"Exosystem matrix W (16), row {i}, column {j} (leading q x q block used)"))
+    for j, name in enumerate(array_names("S", (Q_MAX,)), start=1):
+        specs.append(VariableSpec(name, "parameter", PAPER_S.get(j, 0.0), f"Output row S of (16), entry {j}: d1 = S mu"))
+    if with_mu0:
+        for j, name in enumerate(array_names("mu0", (Q_MAX,)), start=1):
+            specs.append(VariableSpec(name, "parameter", PAPER_MU0.get(j, 0.0), f"Exosystem initial state mu(0), entry {j}"))
+    return specs
+
+
+def read_disturbance_order(slave: BlockSlave) -> int:
+    q = slave.values["q"]
+    if not (isinstance(q, int) and 1 <= q <= Q_MAX):
+        raise ParameterError(f"q must be an integer from 1 to {Q_MAX}, got {q}")
+    return q
+
+
+def read_physical_parameters(slave: BlockSlave) -> ManipulatorParameters:
+    params = ManipulatorParameters(**{n: slave.real(n) for n in ("a", "sigma", "M", "g", "l")})
+    try:
+        params.validate()
+    except ValueError as error:
+        raise ParameterError(str(error)) from None
+    return params

@@ -1,0 +1,97 @@
+"""FMI 2 Co-Simulation slave `CdfObserver`: a thin wrapper of observer_fmu.cdf_observer."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec, array_names
+from fascdf_common.manipulator_interface import (
+    Q_MAX, disturbance_model_parameters, physical_parameters, read_disturbance_order, read_physical_parameters)
+from observer_fmu.cdf_observer import INPUT_HOLDS, ManipulatorObserver, ObserverDesignError, design_observer
+
+N_MAX = 2 + Q_MAX
+MU_HAT = array_names("mu_hat", (Q_MAX,))
+GAINS = array_names("L", (N_MAX,))
+ESTIMATES = ("z1_hat", "z2_hat", *MU_HAT, "d1_hat", "y_dot_hat")
+
+
+class CdfObserver(BlockSlave):
+    """CDF observer (33) of the manipulator: estimates z1, z2 = y' + (sigma/a) y, mu and d1."""
+
+    author = "fascdf"
+    description = "Composite disturbance filtering observer (23)/(33), gain placed at -alpha (Ackermann)"
+    # The estimates at t+h depend on the samples up to t only: no direct feedthrough.
+    output_dependencies = {name: () for name in ESTIMATES}
+    # At t = 0 the velocity estimate uses the measured y(0): y'_hat = z2_hat - (sigma/a) y.
+    initial_dependencies = {**{name: () for name in ESTIMATES}, "y_dot_hat": ("y",)}
+
+    def __init__(self, **kwargs: Any) -> None:
+        variables = [
+            VariableSpec("y", "input", 0.0, "Measured link angle", "rad"),
+            VariableSpec("u", "input", 0.0, "Control torque applied over the step", "N.m"),
+            VariableSpec("z1_hat", "output", 0.0, "Estimate of z1 = y", "rad"),
+            VariableSpec("z2_hat", "output", 0.0, "Estimate of z2 = y' + (sigma/a) y (31)", "rad/s"),
+            *(VariableSpec(n, "output", 0.0, f"Estimate of the exosystem state mu, entry {n[7:-1]}") for n in MU_HAT),
+            VariableSpec("d1_hat", "output", 0.0, "Estimate of d1: S mu_hat", "rad/s2"),
+            VariableSpec("y_dot_hat", "output", 0.0, "Velocity estimate z2_hat - (sigma/a) y", "rad/s"),
+            VariableSpec("alpha", "parameter", 2.0, "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
+            *physical_parameters(),
+            *disturbance_model_parameters(with_mu0=False),
+            VariableSpec("input_hold", "parameter", "extrapolate",
+                         f"How y is held over a step: {', '.join(INPUT_HOLDS)} (see README)"),
+            *(VariableSpec(n, "calculatedParameter", 0.0, f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q")
+              for n in GAINS),
+        ]
+        super().__init__(variables, **kwargs)
+        self.core: ManipulatorObserver | None = None
+        self._build: dict[str, Any] = {}
+
+    def configure(self) -> None:
+        q = read_disturbance_order(self)
+        params = read_physical_parameters(self)
+        alpha = self.real("alpha")
+        hold = str(self.values["input_hold"])
+        if hold not in INPUT_HOLDS:
+            raise ParameterError(f"input_hold must be one of {', '.join(INPUT_HOLDS)}, got {hold!r}")
+        W, S = self.matrix("W", q, q), self.vector("S", q)
+        try:
+            design = design_observer(2, W, S, alpha=alpha)
+        except ObserverDesignError as error:
+            raise ParameterError(str(error)) from None
+        for k, name in enumerate(GAINS):
+            self.values[name] = float(design.L[k]) if k < design.n else 0.0
+        self._build = dict(params=params, W=W, S=S, L=design.L, input_hold=hold)
+        self.core = None  # discretised at the first step, when the step size is known
+        self.on_initialization_input()
+
+    def on_initialization_input(self) -> None:
+        values = self.values
+        for name in ESTIMATES:
+            values[name] = 0.0
+        values["y_dot_hat"] = -values["sigma"] / values["a"] * values["y"] if values["a"] else 0.0
+
+    def _core_for(self, step_size: float) -> ManipulatorObserver:
+        core = self.core
+        if core is None or not math.isclose(core.h, step_size, rel_tol=1e-12):
+            fresh = ManipulatorObserver(h=step_size, **self._build)
+            if core is not None:  # a new step size keeps the estimate and the last sample
+                fresh.state, fresh.previous_y, fresh.y_end = core.state, core.previous_y, core.y_end
+            else:
+                fresh.reset(float(self.values["y"]))
+            self.core = core = fresh
+        return core
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        values = self.values
+        core = self._core_for(step_size)
+        core.step(float(values["y"]), float(values["u"]))
+        state = core.state
+        values["z1_hat"], values["z2_hat"] = state[0], state[1]
+        for name, mu in zip(MU_HAT, state[2:]):
+            values[name] = mu
+        values["d1_hat"] = core.d1_hat
+        values["y_dot_hat"] = core.y_dot_hat
+        if not all(math.isfinite(v) for v in state):
+            self.fail(f"estimate became non-finite at t = {current_time + step_size}")
+            return False
+        return True
