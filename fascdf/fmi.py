@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import itertools
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,12 +134,38 @@ class FmiCallError(Exception):
         super().__init__(f"{function} returned {STATUS_NAMES[status] if status < 6 else status}{detail}")
 
 
+#: fmpy's native logger proxy (it formats the variadic message) keeps one logger for the
+#: whole process, so every instance gets the same function and is told apart by its
+#: componentEnvironment key.
+_LOG_SINKS: dict[int, list[str]] = {}
+_LOG_KEYS = itertools.count(1)
+_LOGGER: list[Any] = []
+
+
+def _logger_function() -> Any:
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+            text = message.decode("utf-8", "replace") if message else ""
+            sink = _LOG_SINKS.get(env if isinstance(env, int) else -1)
+            if sink is not None:
+                sink.append(f"[{STATUS_NAMES[status] if 0 <= status < 6 else status}] {text}")
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(dispatch))
+    return _LOGGER[0]
+
+
+#: Instances that returned fmi2Fatal: never called again, never unloaded (see Instance.free).
+_UNFREEABLE: list["Instance"] = []
+
+
 class Instance:
     """One instantiated FMI 2 Co-Simulation FMU."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
         from fmpy import extract
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions
         from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
         from fmpy.fmi2 import addLoggerProxy, calloc, free
 
@@ -149,13 +176,16 @@ class Instance:
         self._fmu = FMU2Slave(guid=interface.guid, unzipDirectory=str(self.unzip_dir),
                               modelIdentifier=interface.model_identifier, instanceName=name)
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        callbacks.logger = _logger_function()
+        self._log_key = next(_LOG_KEYS)
+        _LOG_SINKS[self._log_key] = self.messages
+        callbacks.componentEnvironment = self._log_key
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(callbacks))
         self._callbacks = callbacks  # keep alive as long as the instance
         try:
-            self._fmu.instantiate(callbacks=callbacks)
+            self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
         except Exception:
             raise FmiCallError(name, "fmi2Instantiate", 3, self.messages) from None
         self._component = self._fmu.component
@@ -164,22 +194,19 @@ class Instance:
         self._set_real = functions["fmi2SetReal"]
         self._get_real = functions["fmi2GetReal"]
         self.freed = False
-
-    def _log(self, env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
-        self.messages.append(f"[{STATUS_NAMES[status] if status < 6 else status}] {text}")
+        self.worst_status = 0
 
     def check(self, function: str, status: int) -> None:
         """The one place where FMI status codes become exceptions."""
         if status > 1:
+            self.worst_status = max(self.worst_status, status)
             raise FmiCallError(self.name, function, status, self.messages)
 
     def call(self, function: str, *args: Any) -> None:
         try:
             getattr(self._fmu, function)(*args)
         except Exception as error:
-            status = getattr(error, "status", 3)
-            raise FmiCallError(self.name, function, status, self.messages) from None
+            self.check(function, getattr(error, "status", 3))
 
     def vr(self, names: Sequence[str]) -> list[int]:
         return [self.interface.variables[n].value_reference for n in names]
@@ -217,8 +244,7 @@ class Instance:
         try:
             setter([var.value_reference], [value])
         except Exception as error:
-            raise FmiCallError(self.name, f"fmi2Set{var.type}({name})", getattr(error, "status", 3),
-                               self.messages) from None
+            self.check(f"fmi2Set{var.type}({name})", getattr(error, "status", 3))
 
     def get_value(self, name: str) -> Any:
         var = self.interface.variables[name]
@@ -228,9 +254,14 @@ class Instance:
         return getter([var.value_reference])[0]
 
     def free(self) -> None:
+        """Terminate and free; after fmi2Fatal the standard allows no further call at all, so
+        the instance (and its library and callbacks) is kept alive until the process ends."""
         if self.freed:
             return
         self.freed = True
+        if self.worst_status >= 4:
+            _UNFREEABLE.append(self)
+            return
         try:
             self._fmu.terminate()
         except Exception:
@@ -238,4 +269,5 @@ class Instance:
         try:
             self._fmu.freeInstance()
         finally:
+            _LOG_SINKS.pop(self._log_key, None)
             shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -140,8 +140,10 @@ def run_system(system: System, progress: ProgressCallback | None = None,
 
 
 def _messages(failure: FmiCallError) -> str:
-    errors = [m for m in failure.messages if not m.startswith("[OK]")]
-    text = errors[-1] if errors else str(failure)
+    """The FMU's own explanation: its Error messages first (pythonfmu adds a generic Fatal one)."""
+    errors = [m for m in failure.messages if m.startswith("[Error]")] or \
+        [m for m in failure.messages if not m.startswith("[OK]")]
+    text = "; ".join(errors[-2:]) if errors else str(failure)
     return " ".join(text.split())[:400]
 
 

@@ -15,13 +15,21 @@ from fascdf.master import RunResult
 from fascdf.system import System
 
 
+def _publish(temporary: str, path: Path) -> None:
+    """Give the file the usual permissions (mkstemp makes it private), then rename."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(temporary, 0o666 & ~umask)
+    os.replace(temporary, path)
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
-        os.replace(temporary, path)
+        _publish(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
@@ -37,7 +45,7 @@ def write_signals_csv(path: Path, result: RunResult) -> None:
         with os.fdopen(fd, "w") as handle:
             handle.write(",".join(["time", *names]) + "\n")
             np.savetxt(handle, table, delimiter=",", fmt="%.12g")
-        os.replace(temporary, path)
+        _publish(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
@@ -53,9 +61,11 @@ def compute_indexes(system: System, result: RunResult) -> dict[str, float | None
             out[key] = None
             continue
         try:
-            out[key] = evaluate(expression, samples, dt)
+            with np.errstate(all="ignore"):
+                value = evaluate(expression, samples, dt)
         except IndexExpressionError:
-            out[key] = None
+            value = None
+        out[key] = value if value is not None and np.isfinite(value) else None  # JSON has no inf/NaN
     return out
 
 

@@ -7,7 +7,9 @@ from typing import Any
 
 from fascdf.errors import UserError
 from fascdf.fmi import FmuInterface, Variable, read_interface
-from fascdf.indexes import IndexExpressionError, signals_used
+import numpy as np
+
+from fascdf.indexes import IndexExpressionError, evaluate
 from fascdf.scenario import Connection, Scenario, check_time_grid, split_reference
 from fascdf.schedule import Schedule, ScheduleError, build_schedule
 
@@ -122,15 +124,13 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     h = scenario.step if step is None else step
     steps = check_time_grid(start, stop, h, where if stop_time is None and step is None else "--stop-time/--step")
     recorded = _recorded_signals(scenario, interfaces, where)
+    probe = {name: np.ones(2) for name in recorded}  # checks grammar and names, computes nothing real
     for key, expression in scenario.indexes.items():
         try:
-            used = signals_used(expression)
+            evaluate(expression, probe, 1.0)
         except IndexExpressionError as error:
-            raise UserError(where, f"indexes.{key}", str(error)) from None
-        for name in used:
-            if name not in recorded:
-                raise UserError(where, f"indexes.{key}", f"uses {name}, which is not recorded",
-                                "add it to record.signals")
+            raise UserError(where, f"indexes.{key}", str(error), "add the signal to record.signals"
+                            if "not recorded" in str(error) else "") from None
     return System(scenario, interfaces, parameters, typed_overrides, schedule, steps, h, start,
                   start + steps * h, recorded, warnings)
 

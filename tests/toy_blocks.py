@@ -1,0 +1,82 @@
+"""Tiny FMUs for schedule tests, built with the project's own FMI glue (tests only).
+
+`ToySource` outputs sin(t) (no inputs); `ToyGain` outputs k * u (direct feedthrough);
+`ToyDelay` outputs the input it had at the start of the step (no feedthrough).
+Each script has a unique module name, as every pythonfmu FMU in a process must.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fascdf.build import COMMON_PACKAGE
+
+SOURCES = {
+    "toy_source_slave": '''
+import math
+from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+
+
+class ToySource(BlockSlave):
+    output_dependencies = {"y": ()}
+
+    def __init__(self, **kwargs):
+        super().__init__([VariableSpec("y", "output", 0.0, "sin(t)", "rad")], **kwargs)
+
+    def do_step(self, current_time, step_size):
+        self.values["y"] = math.sin(current_time + step_size)
+        return True
+''',
+    "toy_gain_slave": '''
+from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+
+
+class ToyGain(BlockSlave):
+    output_dependencies = {"y": ("u",)}
+
+    def __init__(self, **kwargs):
+        super().__init__([
+            VariableSpec("u", "input", 0.0, "input", "rad"),
+            VariableSpec("y", "output", 0.0, "k u", "rad"),
+            VariableSpec("k", "parameter", 2.0, "gain"),
+        ], **kwargs)
+
+    def on_initialization_input(self):
+        self.values["y"] = self.values["k"] * self.values["u"]
+
+    def do_step(self, current_time, step_size):
+        self.values["y"] = self.values["k"] * self.values["u"]
+        return True
+''',
+    "toy_delay_slave": '''
+from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+
+
+class ToyDelay(BlockSlave):
+    output_dependencies = {"y": ()}
+
+    def __init__(self, **kwargs):
+        super().__init__([
+            VariableSpec("u", "input", 0.0, "input", "rad"),
+            VariableSpec("y", "output", 0.0, "u at the start of the step", "rad"),
+        ], **kwargs)
+
+    def do_step(self, current_time, step_size):
+        self.values["y"] = self.values["u"]
+        return True
+''',
+}
+
+
+def build_toy_fmus(folder: Path) -> dict[str, Path]:
+    """Build the toy FMUs into folder; returns model name -> path."""
+    from pythonfmu.builder import FmuBuilder
+
+    folder.mkdir(parents=True, exist_ok=True)
+    scripts = folder / "scripts"
+    scripts.mkdir(exist_ok=True)
+    paths = {}
+    for module, source in SOURCES.items():
+        script = scripts / f"{module}.py"
+        script.write_text(source)
+        paths[module] = Path(FmuBuilder.build_FMU(script, dest=folder, project_files=[COMMON_PACKAGE]))
+    return {p.stem: p for p in paths.values()}
