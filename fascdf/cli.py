@@ -34,10 +34,11 @@ def command_build(args: argparse.Namespace) -> int:
 
 def _load(args: argparse.Namespace):
     from fascdf.scenario import load_scenario
-    from fascdf.system import assemble, parse_overrides
+    from fascdf.system import assemble, parse_overrides, parse_swaps
 
     scenario = load_scenario(resolve_scenario(args.scenario))
-    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step)
+    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step,
+                    parse_swaps(args.swap or []))
 
 
 def resolve_scenario(text: str) -> Path:
@@ -55,14 +56,18 @@ def command_run(args: argparse.Namespace) -> int:
     from fascdf.master import run_system
     from fascdf.results import compute_indexes, metrics_document, write_figures, write_metrics, write_signals_csv
 
+    if args.realtime is not None and not args.realtime > 0:
+        raise UserError("--realtime", str(args.realtime), "must be > 0", "e.g. --realtime 1 for real time")
     system = _load(args)
     for warning in system.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("results") / system.scenario.name
     out.mkdir(parents=True, exist_ok=True)
+    if not args.quiet:
+        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s", flush=True)
     progress, close = _progress_bar(system.steps, args.quiet)
     try:
-        result = run_system(system, progress)
+        result = run_system(system, progress, realtime=args.realtime)
     finally:
         close()
     indexes = compute_indexes(system, result)
@@ -126,10 +131,14 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter")
         p.add_argument("--stop-time", type=float, default=None)
         p.add_argument("--step", type=float, default=None)
+        p.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu",
+                       help="replace a component's FMU (same parameters and connections)")
         if name == "run":
             p.add_argument("--out", default=None, help="results folder (default results/<scenario>/)")
             p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
             p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+            p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
+                           help="pace the run against the wall clock (FACTOR simulated s per s, default 1)")
         p.set_defaults(func=func)
     compare = sub.add_parser("compare", help="compare the indexes of two runs")
     compare.add_argument("dir_a")
@@ -145,6 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as error:
         print(f"error: {error}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

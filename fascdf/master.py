@@ -11,6 +11,7 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time as clock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ class RunResult:
     error: str | None
     wall_time: float
     warnings: list[str] = field(default_factory=list)
+    realtime: dict[str, float] | None = None   # pacing statistics of a --realtime run
 
 
 @dataclass
@@ -49,20 +51,27 @@ class _Plan:
     out_vrs: object
     out_values: object
     n_out: int
-    out_slots: list[int]
+    output_names: list[str]
+    first_slot: int
+    end_slot: int
 
 
 def run_system(system: System, progress: ProgressCallback | None = None,
-               progress_every: int = 2000) -> RunResult:
-    """Run the system to its stop time (or to the first failure, or Ctrl-C)."""
+               progress_every: int = 2000, realtime: float | None = None) -> RunResult:
+    """Run the system to its stop time (or to the first failure, or Ctrl-C).
+
+    realtime: pace communication points against the wall clock, `realtime` simulated
+    seconds per wall second (1.0 = real time); None runs as fast as possible.
+    """
     interfaces = system.interfaces
-    # one slot per connected or recorded output
+    # one slot per connected or recorded output, contiguous per component
+    needed = {link.connection.source for link in system.schedule.links}
+    needed |= {tuple(n.split(".", 1)) for n in system.recorded}
     slot_of: dict[tuple[str, str], int] = {}
-    for link in system.schedule.links:
-        slot_of.setdefault(link.connection.source, len(slot_of))
-    for name in system.recorded:
-        component, variable = name.split(".", 1)
-        slot_of.setdefault((component, variable), len(slot_of))
+    for component, interface in interfaces.items():
+        for variable in interface.outputs():
+            if (component, variable) in needed:
+                slot_of[(component, variable)] = len(slot_of)
     current = [0.0] * len(slot_of)
     record_slots = [slot_of[tuple(n.split(".", 1))] for n in system.recorded]
     interval = system.scenario.record_interval
@@ -79,6 +88,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     t_wall = clock.perf_counter()
     h, start = system.step, system.start_time
     k = 0
+    stop_request = _StopRequest()
     try:
         for name in interfaces:
             try:
@@ -90,7 +100,12 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         times[0] = start
         samples[0] = [current[s] for s in record_slots]
         rows = 1
+        pacer = Pacer(h / realtime) if realtime else None
         for k in range(system.steps):
+            if stop_request.requested:
+                raise KeyboardInterrupt
+            if pacer is not None:
+                pacer.wait_for(k)
             t = start + k * h
             for plan in plans:
                 values = plan.in_values
@@ -107,12 +122,11 @@ def run_system(system: System, progress: ProgressCallback | None = None,
                     instance.get_reals(plan.out_vrs, plan.out_values, plan.n_out)
                 except FmiCallError as failure:
                     raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
-                out = plan.out_values
+                out = plan.out_values[:]
                 if not math.isfinite(sum(out)):
-                    bad = [n for n, v in zip(_names(plan), out) if not math.isfinite(v)]
-                    raise SimulationError(instance.name, bad[0], t + h, f"became {out[_names(plan).index(bad[0])]}")
-                for j, slot in enumerate(plan.out_slots):
-                    current[slot] = out[j]
+                    name, value = next((n, v) for n, v in zip(plan.output_names, out) if not math.isfinite(v))
+                    raise SimulationError(instance.name, name, t + h, f"became {value}")
+                current[plan.first_slot:plan.end_slot] = out
             steps_done = k + 1
             if steps_done % interval == 0:
                 times[rows] = start + steps_done * h
@@ -126,6 +140,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     except KeyboardInterrupt:
         error = f"interrupted (Ctrl-C) at t = {start + steps_done * h:.6g} s"
     finally:
+        stop_request.restore()
         for instance in instances.values():
             try:
                 instance.free()
@@ -136,7 +151,84 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         progress(steps_done, system.steps)
     wall = clock.perf_counter() - t_wall
     signals = {name: samples[:rows, i] for i, name in enumerate(system.recorded)}
-    return RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings))
+    result = RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings))
+    if realtime:
+        result.realtime = pacer.statistics(realtime, steps_done) if pacer is not None else None
+    return result
+
+
+class Pacer:
+    """Holds communication point k until wall time start + k * period.
+
+    Sleeps while more than a millisecond is left (the OS wakes us late by up to ~0.1 ms),
+    then spins. A step that starts after its slot is late; one whose lateness exceeds a
+    whole period is an overrun. The schedule never slips: a late run catches up.
+    """
+
+    SPIN = 1e-3
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.origin = clock.perf_counter()
+        self.late_steps = 0
+        self.overruns = 0
+        self.max_lateness = 0.0
+        self.total_lateness = 0.0
+
+    def wait_for(self, k: int) -> None:
+        target = self.origin + k * self.period
+        now = clock.perf_counter()
+        if now < target:
+            remaining = target - now
+            if remaining > self.SPIN:
+                clock.sleep(remaining - self.SPIN)
+            while clock.perf_counter() < target:
+                pass
+            return
+        lateness = now - target
+        if k:
+            self.late_steps += 1
+            self.total_lateness += lateness
+            self.max_lateness = max(self.max_lateness, lateness)
+            if lateness > self.period:
+                self.overruns += 1
+
+    def statistics(self, factor: float, steps: int) -> dict[str, float]:
+        elapsed = clock.perf_counter() - self.origin
+        return {
+            "factor": factor,
+            "target_rate_hz": 1.0 / self.period,
+            "achieved_rate_hz": steps / elapsed if elapsed > 0 else 0.0,
+            "late_steps": self.late_steps,
+            "overruns": self.overruns,
+            "max_lateness_s": self.max_lateness,
+            "mean_lateness_s": self.total_lateness / self.late_steps if self.late_steps else 0.0,
+        }
+
+
+class _StopRequest:
+    """Ctrl-C during a run sets a flag that the loop checks between steps.
+
+    A KeyboardInterrupt raised inside an FMU's Python code would make pythonfmu report
+    fmi2Fatal; the flag lets every FMU finish its step and the run stop cleanly. A second
+    Ctrl-C interrupts at once.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _messages(failure: FmiCallError) -> str:
@@ -145,10 +237,6 @@ def _messages(failure: FmiCallError) -> str:
         [m for m in failure.messages if not m.startswith("[OK]")]
     text = "; ".join(errors[-2:]) if errors else str(failure)
     return " ".join(text.split())[:400]
-
-
-def _names(plan: _Plan) -> list[str]:
-    return plan.instance.interface_output_names  # type: ignore[attr-defined]
 
 
 def _initialise(system: System, instances: dict[str, Instance], slot_of: dict[tuple[str, str], int],
@@ -201,9 +289,9 @@ def _plans(system: System, instances: dict[str, Instance], slot_of: dict[tuple[s
         in_vrs, in_values, n_in = instance.real_buffers(input_names)
         held = [(i, slot_of[l.connection.source], l.connection.scale) for i, l in enumerate(links) if not l.direct]
         direct = [(i, slot_of[l.connection.source], l.connection.scale) for i, l in enumerate(links) if l.direct]
-        output_names = [v for (c, v) in slot_of if c == name]
+        output_names = [v for (c, v) in slot_of if c == name]  # contiguous slots, in order
         out_vrs, out_values, n_out = instance.real_buffers(output_names)
-        instance.interface_output_names = output_names  # type: ignore[attr-defined]
+        first = slot_of[(name, output_names[0])] if output_names else 0
         plans.append(_Plan(instance, in_vrs, in_values, n_in, held, direct, out_vrs, out_values, n_out,
-                           [slot_of[(name, v)] for v in output_names]))
+                           output_names, first, first + len(output_names)))
     return plans

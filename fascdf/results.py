@@ -89,6 +89,7 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
             "completed": result.completed,
             "error": result.error,
             "warnings": result.warnings,
+            "realtime": result.realtime,
         },
     }
 

@@ -1,8 +1,10 @@
 """Assemble a scenario into a checked system: interfaces, parameter values, wiring, schedule."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
@@ -10,7 +12,7 @@ from fascdf.fmi import FmuInterface, Variable, read_interface
 import numpy as np
 
 from fascdf.indexes import IndexExpressionError, evaluate
-from fascdf.scenario import Connection, Scenario, check_time_grid, split_reference
+from fascdf.scenario import Component, Connection, Scenario, check_time_grid, split_reference
 from fascdf.schedule import Schedule, ScheduleError, build_schedule
 
 SETTABLE = ("parameter", "input")
@@ -89,12 +91,63 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
     return out
 
 
+def parse_swaps(items: list[str]) -> dict[str, Path]:
+    out = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UserError("--swap", item, "must be COMPONENT=PATH.fmu", "e.g. --swap plant=fmus/ManipulatorC.fmu")
+        out[name.strip()] = Path(path.strip()).resolve()
+    return out
+
+
+def swap_problems(scenario: Scenario, name: str, interface: FmuInterface) -> list[str]:
+    """Everything the scenario asks of component `name` that `interface` does not offer."""
+    problems = []
+    variables = interface.variables
+    for key in scenario.components[name].parameters:
+        var = variables.get(key)
+        if var is None:
+            problems.append(f"parameter {key} does not exist")
+        elif var.causality not in SETTABLE:
+            problems.append(f"{key} is an {var.causality}, not a parameter")
+    for c in scenario.connections:
+        for end, wanted in ((c.source, "output"), (c.target, "input")):
+            if end[0] != name:
+                continue
+            var = variables.get(end[1])
+            if var is None:
+                problems.append(f"{wanted} {end[1]} (in {c}) does not exist")
+            elif var.causality != wanted:
+                problems.append(f"{end[1]} (in {c}) is an {var.causality}, not an {wanted}")
+    return problems
+
+
 def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
-             stop_time: float | None = None, step: float | None = None) -> System:
-    """Read every FMU and check the scenario against them. Raises UserError."""
+             stop_time: float | None = None, step: float | None = None,
+             swaps: dict[str, Path] | None = None) -> System:
+    """Read every FMU and check the scenario against them. Raises UserError.
+
+    swaps replaces components' FMUs (same parameters and connections, checked against the
+    new FMU's variables; every misfit is listed).
+    """
     where = str(scenario.path)
-    interfaces = {name: read_interface(c.fmu, where, f"components.{name}.fmu")
+    components = dict(scenario.components)
+    for name, path in (swaps or {}).items():
+        if name not in components:
+            raise UserError("--swap", name, f"the scenario has no component {name!r}",
+                            f"use one of {', '.join(components)}")
+        components[name] = Component(name, path, components[name].parameters)
+    scenario = dataclasses.replace(scenario, components=components)
+    interfaces = {name: read_interface(c.fmu, "--swap" if name in (swaps or {}) else where,
+                                       f"{name}={c.fmu}" if name in (swaps or {}) else f"components.{name}.fmu")
                   for name, c in scenario.components.items()}
+    for name in swaps or {}:
+        problems = swap_problems(scenario, name, interfaces[name])
+        if problems:
+            raise UserError("--swap", f"{name}={scenario.components[name].fmu.name}",
+                            f"{len(problems)} misfit(s): " + "; ".join(problems),
+                            "swap in an FMU with the same variable names, or edit the scenario")
     parameters: dict[str, dict[str, Any]] = {name: {} for name in interfaces}
     for name, component in scenario.components.items():
         for key, value in component.parameters.items():

@@ -131,6 +131,39 @@ class BlockSlave(Fmi2Slave):
                 self.on_initialization_input()
         return setter
 
+    # -- fast value access (pythonfmu's generic versions loop over variable objects) -------
+    def _names_by_type(self, kind: type) -> dict[int, str]:
+        cache = self.__dict__.setdefault("_vr_names", {})
+        table = cache.get(kind)
+        if table is None:
+            table = {v.value_reference: v.name for v in self.vars.values()
+                     if self.specs[v.name].kind is kind}
+            cache[kind] = table
+        return table
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        values, names = self.values, self._names_by_type(float)
+        try:
+            return [values[names[vr]] for vr in vrs]
+        except KeyError as error:
+            raise TypeError(f"Variable with valueReference={error.args[0]} is not of type Real!") from None
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        if self.in_initialization:
+            super().set_real(vrs, values)  # through the setters, which update the outputs
+            return
+        inputs = self.__dict__.get("_real_inputs")
+        if inputs is None:
+            inputs = self._real_inputs = {vr: name for vr, name in self._names_by_type(float).items()
+                                          if self.specs[name].causality == "input"}
+        store = self.values
+        for vr, value in zip(vrs, values):
+            name = inputs.get(vr)
+            if name is None:  # a parameter, or not a Real: the generic path checks it
+                super().set_real(vrs, values)
+                return
+            store[name] = value
+
     # -- lifecycle hooks for blocks ---------------------------------------------------------
     def configure(self) -> None:
         """Validate parameters and build the numerical core; raise ParameterError."""

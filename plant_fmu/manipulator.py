@@ -102,7 +102,7 @@ class ManipulatorPlant:
         self._kg = params.gravity_gain
         self._inv_a = 1.0 / params.a
         self._S = [float(v) for v in S_arr]
-        self._propagators: dict[float, tuple[list[list[float]], list[list[float]]]] = {}
+        self._propagators: dict[float, tuple[list[list[float]], list[float], list[float]]] = {}
         self.start_time = float(start_time)
         self.y = float(y0)
         self.y_dot = float(y_dot0)
@@ -110,13 +110,14 @@ class ManipulatorPlant:
         self.time = self.start_time
 
     # -- exosystem ------------------------------------------------------------------
-    def _exo_propagators(self, dt: float) -> tuple[list[list[float]], list[list[float]]]:
-        """expm(W dt/2) and expm(W dt) as float lists, cached per sub-step length."""
+    def _exo_propagators(self, dt: float) -> tuple[list[list[float]], list[float], list[float]]:
+        """expm(W dt), S expm(W dt/2) and S expm(W dt) as float lists, cached per sub-step."""
         cached = self._propagators.get(dt)
         if cached is None:
-            half = [[float(v) for v in row] for row in expm(self.W * (0.5 * dt))]
-            full = [[float(v) for v in row] for row in expm(self.W * dt)]
-            cached = (half, full)
+            full = expm(self.W * dt)
+            cached = ([[float(v) for v in row] for row in full],
+                      [float(v) for v in self.S @ expm(self.W * (0.5 * dt))],
+                      [float(v) for v in self.S @ full])
             self._propagators[dt] = cached
         return cached
 
@@ -142,25 +143,25 @@ class ManipulatorPlant:
             raise ValueError(f"step must be > 0, got {step}")
         n = self.substeps_for(step)
         dt = step / n
-        half, full = self._exo_propagators(dt)
-        S = self._S
+        full, s_half, s_full = self._exo_propagators(dt)
+        d2 = self.d2
+        acceleration = self.acceleration
         y, v, mu = self.y, self.y_dot, self.mu
+        d_start = sum(s * m for s, m in zip(self._S, mu)) + d2(current_time)
         for j in range(n):
             t0 = current_time + j * dt
-            mu_half = [sum(a * m for a, m in zip(row, mu)) for row in half]
-            mu_full = [sum(a * m for a, m in zip(row, mu)) for row in full]
-            d_start = sum(s * m for s, m in zip(S, mu)) + self.d2(t0)
-            d_mid = sum(s * m for s, m in zip(S, mu_half)) + self.d2(t0 + 0.5 * dt)
-            d_end = sum(s * m for s, m in zip(S, mu_full)) + self.d2(t0 + dt)
-            k1y, k1v = v, self.acceleration(y, v, u, d_start)
+            d_mid = sum(s * m for s, m in zip(s_half, mu)) + d2(t0 + 0.5 * dt)
+            d_end = sum(s * m for s, m in zip(s_full, mu)) + d2(current_time + (j + 1) * dt)
+            k1y, k1v = v, acceleration(y, v, u, d_start)
             y2, v2 = y + 0.5 * dt * k1y, v + 0.5 * dt * k1v
-            k2y, k2v = v2, self.acceleration(y2, v2, u, d_mid)
+            k2y, k2v = v2, acceleration(y2, v2, u, d_mid)
             y3, v3 = y + 0.5 * dt * k2y, v + 0.5 * dt * k2v
-            k3y, k3v = v3, self.acceleration(y3, v3, u, d_mid)
+            k3y, k3v = v3, acceleration(y3, v3, u, d_mid)
             y4, v4 = y + dt * k3y, v + dt * k3v
-            k4y, k4v = v4, self.acceleration(y4, v4, u, d_end)
+            k4y, k4v = v4, acceleration(y4, v4, u, d_end)
             y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
             v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-            mu = mu_full
+            mu = [sum(a * m for a, m in zip(row, mu)) for row in full]
+            d_start = d_end
         self.y, self.y_dot, self.mu = y, v, mu
         self.time = current_time + step

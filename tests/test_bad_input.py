@@ -159,9 +159,10 @@ def test_divergence_stops_with_component_variable_and_time(paper: Path, tmp_path
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 def test_ctrl_c_keeps_results_and_marks_incomplete(paper: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out), "--quiet"],
+    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # FMUs load and the loop is running
+    assert process.stdout.readline().startswith("running ")  # the run has started
+    time.sleep(2.0)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
