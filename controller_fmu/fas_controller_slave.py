@@ -21,6 +21,11 @@ class FasController(BlockSlave):
     output_dependencies = {
         "u": ("y", "z2_hat", "d1_hat"), "beta": ("y",), "y_d": (), "y_d_dot": (), "y_d_ddot": (),
     }
+    # at the start time the reference depends on its parameters (y_d(t0), t0 may be > 0)
+    initial_dependencies = {
+        "u": ("y", "z2_hat", "d1_hat", "r", "a", "sigma", "M", "g", "l", "ref_*"),
+        "beta": ("y", "ref_*"), "y_d": ("ref_*",), "y_d_dot": ("ref_*",), "y_d_ddot": ("ref_*",),
+    }
 
     def __init__(self, **kwargs: Any) -> None:
         variables = [
@@ -67,6 +72,8 @@ class FasController(BlockSlave):
         values["y_d"], values["y_d_dot"], values["y_d_ddot"] = out.y_d, out.y_d_dot, out.y_d_ddot
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self.inputs_finite(current_time):
+            return False
         # The inputs set before this step are the samples at its end (the master exchanges
         # them after the plant and observer stepped), so u is the control at t + h.
         self._publish(current_time + step_size)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -36,7 +37,17 @@ def _load(args: argparse.Namespace):
     from fascdf.scenario import load_scenario
     from fascdf.system import assemble, parse_overrides, parse_swaps
 
-    scenario = load_scenario(resolve_scenario(args.scenario))
+    path = resolve_scenario(args.scenario)
+    if path.suffix == ".ssp" or (path / "SystemStructure.ssd").is_file():
+        from fascdf.ssp import load_ssp
+
+        scenario = load_ssp(path)
+        for value, option, field in ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step")):
+            if not math.isfinite(value) and option is None:
+                raise UserError(path, "ssd:DefaultExperiment", f"the SSP gives no {field}",
+                                f"pass --{field.replace(' ', '-')}")
+    else:
+        scenario = load_scenario(path)
     return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step,
                     parse_swaps(args.swap or []))
 
@@ -87,6 +98,15 @@ def command_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def command_export_ssp(args: argparse.Namespace) -> int:
+    from fascdf.ssp import export_ssp
+
+    system = _load(args)
+    path = export_ssp(system, Path(args.output))
+    print(f"wrote {path}: {len(system.interfaces)} components, {len(system.scenario.connections)} connections")
+    return 0
+
+
 def command_explain(args: argparse.Namespace) -> int:
     system = _load(args)
     print(f"scenario {system.scenario.name}: {system.steps} steps of {system.step:g} s "
@@ -124,10 +144,13 @@ def parser() -> argparse.ArgumentParser:
     build = sub.add_parser("build", help="build the FMUs into fmus/")
     build.add_argument("--out", default="fmus", help="output folder (default fmus/)")
     build.set_defaults(func=command_build)
-    for name, func, text in (("run", command_run, "run a scenario"),
-                             ("explain", command_explain, "print the co-simulation schedule")):
+    for name, func, text in (("run", command_run, "run a scenario (.toml or .ssp)"),
+                             ("explain", command_explain, "print the co-simulation schedule"),
+                             ("export-ssp", command_export_ssp, "write the scenario as an SSP archive")):
         p = sub.add_parser(name, help=text)
-        p.add_argument("scenario", help="scenario file, or a name in scenarios/")
+        p.add_argument("scenario", help="scenario file (.toml, .ssp), or a name in scenarios/")
+        if name == "export-ssp":
+            p.add_argument("output", help="the .ssp file to write")
         p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter")
         p.add_argument("--stop-time", type=float, default=None)
         p.add_argument("--step", type=float, default=None)

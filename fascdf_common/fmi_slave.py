@@ -14,6 +14,7 @@ initialisation with a message that says what is wrong.
 from __future__ import annotations
 
 import math
+import re
 import os
 import uuid
 from dataclasses import dataclass
@@ -80,7 +81,9 @@ class BlockSlave(Fmi2Slave):
 
     #: output name -> input names it depends on at the same instant (step mode).
     output_dependencies: ClassVar[Mapping[str, tuple[str, ...]]] = {}
-    #: output name -> input names it depends on in initialisation mode (defaults to the above).
+    #: output or calculated parameter -> the inputs and parameters (initial = exact) it depends
+    #: on in initialisation mode; names may be patterns ("W[*]"). Unlisted outputs default to
+    #: their step-mode input dependencies.
     initial_dependencies: ClassVar[Mapping[str, tuple[str, ...]]] = {}
     #: DefaultExperiment of the paper's simulation (Section 5.1).
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=1e-4)
@@ -172,7 +175,17 @@ class BlockSlave(Fmi2Slave):
         """Recompute outputs after an input or parameter changed in initialisation mode."""
 
     def enter_initialization_mode(self) -> None:
+        # values read in initialisation mode follow the parameters set before it
         self.in_initialization = True
+        self.on_initialization_input()
+
+    def inputs_finite(self, time: float) -> bool:
+        """Check the inputs before a step; a non-finite one is logged and the step refused."""
+        for name, spec in self.specs.items():
+            if spec.causality == "input" and spec.kind is float and not math.isfinite(self.values[name]):
+                self.fail(f"input {name} is non-finite ({self.values[name]}) at t = {time}")
+                return False
+        return True
 
     def exit_initialization_mode(self) -> None:
         try:
@@ -234,13 +247,25 @@ class BlockSlave(Fmi2Slave):
     def _write_model_structure(self, root: Element) -> None:
         names = [v.name for v in self.vars.values()]
         index = {name: i + 1 for i, name in enumerate(names)}  # 1-based, ModelVariables order
-        inputs = {n for n, s in self.specs.items() if s.causality == "input"}
-        for table in (self.output_dependencies, self.initial_dependencies):
-            for output, deps in table.items():
-                if self.specs.get(output) is None or self.specs[output].causality != "output":
-                    raise ValueError(f"dependency table names {output}, which is not an output")
-                if not set(deps) <= inputs:
-                    raise ValueError(f"{output} depends on {set(deps) - inputs}, which are not inputs")
+        inputs = [n for n in names if self.specs[n].causality == "input"]
+        knowns = [n for n in names if self.specs[n].causality in ("input", "parameter")]
+
+        def expand(deps: Iterable[str], allowed: list[str], owner: str) -> list[str]:
+            out: list[str] = []
+            for pattern in deps:
+                regex = re.compile(re.escape(pattern).replace(r"\*", ".*") + "$")  # only * is special
+                matched = [n for n in allowed if regex.match(n)]
+                if not matched:
+                    raise ValueError(f"{owner} depends on {pattern!r}, which matches no allowed variable")
+                out.extend(m for m in matched if m not in out)
+            return out
+
+        for output in self.output_dependencies:
+            if self.specs.get(output) is None or self.specs[output].causality != "output":
+                raise ValueError(f"output_dependencies names {output}, which is not an output")
+        for unknown in self.initial_dependencies:
+            if self.specs.get(unknown) is None or self.specs[unknown].causality not in ("output", "calculatedParameter"):
+                raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
 
         def dependency_list(deps: Iterable[str]) -> dict[str, str]:
             return {"dependencies": " ".join(str(index[d]) for d in sorted(deps, key=index.get))}
@@ -253,7 +278,7 @@ class BlockSlave(Fmi2Slave):
             node = SubElement(structure, "Outputs")
             for name in outputs:
                 attrib = {"index": str(index[name])}
-                attrib.update(dependency_list(self.output_dependencies.get(name, ())))
+                attrib.update(dependency_list(expand(self.output_dependencies.get(name, ()), inputs, name)))
                 SubElement(node, "Unknown", attrib)
         initial = [n for n in names if self.specs[n].causality in ("output", "calculatedParameter")]
         if initial:
@@ -261,5 +286,5 @@ class BlockSlave(Fmi2Slave):
             for name in initial:
                 deps = self.initial_dependencies.get(name, self.output_dependencies.get(name, ()))
                 attrib = {"index": str(index[name])}
-                attrib.update(dependency_list(deps))
+                attrib.update(dependency_list(expand(deps, knowns, name)))
                 SubElement(node, "Unknown", attrib)

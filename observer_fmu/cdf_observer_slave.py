@@ -22,8 +22,10 @@ class CdfObserver(BlockSlave):
     description = "Composite disturbance filtering observer (23)/(33), gain placed at -alpha (Ackermann)"
     # The estimates at t+h depend on the samples up to t only: no direct feedthrough.
     output_dependencies = {name: () for name in ESTIMATES}
-    # At t = 0 the velocity estimate uses the measured y(0): y'_hat = z2_hat - (sigma/a) y.
-    initial_dependencies = {**{name: () for name in ESTIMATES}, "y_dot_hat": ("y",)}
+    # At t = 0 the velocity estimate uses the measured y(0): y'_hat = z2_hat - (sigma/a) y;
+    # the gain follows the design parameters.
+    initial_dependencies = {**{name: () for name in ESTIMATES}, "y_dot_hat": ("y", "a", "sigma"),
+                            **{name: ("alpha", "q", "W[*]", "S[*]") for name in GAINS}}
 
     def __init__(self, **kwargs: Any) -> None:
         variables = [
@@ -46,7 +48,8 @@ class CdfObserver(BlockSlave):
         self.core: ManipulatorObserver | None = None
         self._build: dict[str, Any] = {}
 
-    def configure(self) -> None:
+    def _design(self) -> dict[str, Any]:
+        """Check the parameters, place the gain, publish L[k]; raises ParameterError."""
         q = read_disturbance_order(self)
         params = read_physical_parameters(self)
         alpha = self.real("alpha")
@@ -60,7 +63,10 @@ class CdfObserver(BlockSlave):
             raise ParameterError(str(error)) from None
         for k, name in enumerate(GAINS):
             self.values[name] = float(design.L[k]) if k < design.n else 0.0
-        self._build = dict(params=params, W=W, S=S, L=design.L, input_hold=hold)
+        return dict(params=params, W=W, S=S, L=design.L, input_hold=hold)
+
+    def configure(self) -> None:
+        self._build = self._design()
         self.core = None  # discretised at the first step, when the step size is known
         self.on_initialization_input()
 
@@ -68,7 +74,13 @@ class CdfObserver(BlockSlave):
         values = self.values
         for name in ESTIMATES:
             values[name] = 0.0
-        values["y_dot_hat"] = -values["sigma"] / values["a"] * values["y"] if values["a"] else 0.0
+        a, sigma, y = values["a"], values["sigma"], values["y"]
+        values["y_dot_hat"] = -sigma / a * y if a else 0.0
+        if self.in_initialization:
+            try:
+                self._design()
+            except ParameterError:
+                pass  # reported at exitInitializationMode
 
     def _core_for(self, step_size: float) -> ManipulatorObserver:
         core = self.core
@@ -82,6 +94,8 @@ class CdfObserver(BlockSlave):
         return core
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self.inputs_finite(current_time):
+            return False
         values = self.values
         core = self._core_for(step_size)
         core.step(float(values["y"]), float(values["u"]))

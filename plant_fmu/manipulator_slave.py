@@ -15,6 +15,8 @@ class Manipulator(BlockSlave):
     author = "fascdf"
     description = "Single-link robotic manipulator (30) with heterogeneous disturbances d1 (exosystem) and d2 (bounded)"
     output_dependencies = {"y": (), "y_dot": (), "d1": (), "d2": ()}
+    initial_dependencies = {"y": ("y0",), "y_dot": ("y_dot0",), "d1": ("q", "S[*]", "mu0[*]"),
+                            "d2": ("d2_shape", "d2_amplitude", "d2_frequency")}
 
     def __init__(self, **kwargs: Any) -> None:
         variables = [
@@ -67,6 +69,8 @@ class Manipulator(BlockSlave):
         self.values["d2"] = plant.d2_at(plant.time)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self.inputs_finite(current_time):
+            return False
         self.plant.advance(current_time, step_size, float(self.values["u"]))
         self._publish()
         if not (math.isfinite(self.plant.y) and math.isfinite(self.plant.y_dot)):

@@ -23,10 +23,9 @@ import sys
 import textwrap
 import zipfile
 from collections import defaultdict
-from contextlib import contextmanager
 from ctypes import byref
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -382,12 +381,8 @@ def test_dependencies_attribute_is_written_explicitly(fmu_paths: dict[str, Path]
         assert raw and all(deps is not None for deps in raw.values()), (section, raw)
 
 
-# Known defect, kept visible: in initialisation mode y = y0, d1 = S mu0, L = L(alpha, W, S, q)
-# and u = u(r, a, sigma, ...), yet InitialUnknowns declare dependencies="" for them, which
-# by the FMI 2.0 schema means "depends on none of the knowns" (the knowns there include the
-# parameters: "variables with initial=exact").
-@pytest.mark.xfail(strict=True, reason="BUG: InitialUnknowns omit parameter dependencies (dependencies='' "
-                                       "although the value is computed from parameters)")
+# In initialisation mode y = y0, d1 = S mu0, L = L(alpha, W, S, q) and u = u(r, a, sigma, ...):
+# InitialUnknowns must list those parameters (the knowns there include initial=exact ones).
 @pytest.mark.parametrize("name, unknown, parameter", [
     ("Manipulator", "y", "y0"),
     ("Manipulator", "d1", "mu0[2]"),
@@ -413,7 +408,7 @@ def test_plant_matches_core_plant(open_instance) -> None:
     for k in range(n):
         plant.fmu.doStep(k * h, h)
         actual = plant.get("y", "y_dot", "d1", "d2")
-        for what, a, e in zip(("y", "y_dot", "d1", "d2"), actual, expected[k]):
+        for what, a, e in zip(("y", "y_dot", "d1", "d2"), actual, expected[k], strict=True):
             assert_close(a, e, 1e-12, f"{what} at step {k + 1}")
     assert plant.messages == []
 
@@ -486,8 +481,8 @@ def test_observer_matches_core_observer(open_instance) -> None:
         observer.fmu.doStep(k * h, h)
     core = core_observer_run(h, n)
     names = ("z1_hat", "z2_hat", "mu_hat[1]", "mu_hat[2]", "d1_hat", "y_dot_hat")
-    actual = dict(zip(names, observer.get(*names)))
-    expected = dict(zip(names, [*core.state, core.d1_hat, core.y_dot_hat]))
+    actual = dict(zip(names, observer.get(*names), strict=True))
+    expected = dict(zip(names, [*core.state, core.d1_hat, core.y_dot_hat], strict=True))
     for name in names:
         assert_close(actual[name], expected[name], 1e-12, name)
 
@@ -528,9 +523,9 @@ def test_controller_matches_core_controller(open_instance) -> None:
 
 
 @pytest.mark.parametrize("name, inputs, text", [
-    ("Manipulator", {"u": float("nan")}, "state became non-finite"),
-    ("CdfObserver", {"y": float("nan")}, "estimate became non-finite"),
-    ("FasController", {"y": float("nan")}, "control became non-finite"),
+    ("Manipulator", {"u": float("nan")}, "input u is non-finite (nan)"),
+    ("CdfObserver", {"y": float("nan")}, "input y is non-finite (nan)"),
+    ("FasController", {"y": float("nan")}, "input y is non-finite (nan)"),
 ])
 def test_non_finite_step_is_discarded_with_message(open_instance, name: str, inputs: dict[str, float],
                                                    text: str) -> None:
@@ -542,16 +537,12 @@ def test_non_finite_step_is_discarded_with_message(open_instance, name: str, inp
     with pytest.raises(FMICallException) as failure:
         instance.fmu.doStep(1e-3, 1e-3)
     assert failure.value.function == "fmi2DoStep" and failure.value.status == FMI_DISCARD
-    assert [(s, m) for s, _, m in instance.messages] == [(FMI_ERROR, f"{name}: {text} at t = 0.002"
-                                                          + (" (u = nan)" if name == "Manipulator" else ""))]
+    # the input is refused before it reaches the numerics (t is the start of the refused step)
+    assert [(s, m) for s, _, m in instance.messages] == [(FMI_ERROR, f"{name}: {text} at t = 0.001")]
 
 
-# Known defect, kept visible: outputs/calculatedParameters are only recomputed when a value
-# is set *during* initialisation mode (or at exit). Values set before
-# fmi2EnterInitializationMode (allowed for parameters), or no set at all, leave stale
-# start values that fmi2GetReal returns in initialisation mode.
-@pytest.mark.xfail(strict=True, reason="BUG: in initialisation mode outputs are stale until a value is set in "
-                                       "that mode (enter_initialization_mode does not recompute them)")
+# Outputs and calculated parameters read in initialisation mode follow values set before
+# fmi2EnterInitializationMode (allowed for parameters), or the start values.
 @pytest.mark.parametrize("case", ["plant_y_after_y0_set_before_init", "plant_d1_with_defaults",
                                   "observer_gain_in_init_mode"])
 def test_initialisation_mode_values_follow_parameters(open_instance, case: str) -> None:
@@ -606,8 +597,7 @@ def test_bundled_modules_are_unique(fmu_paths: dict[str, Path]) -> None:
                 assert (PROJECT_ROOT / path).read_bytes() == data, path
 
 
-def test_three_fmus_in_one_process_run_their_own_code(open_instance, unzipped: dict[str, str],
-                                                      fmu_paths: dict[str, Path]) -> None:
+def test_three_fmus_in_one_process_run_their_own_code(open_instance, fmu_paths: dict[str, Path]) -> None:
     h, n = 1e-3, 1000
     plant, observer, controller = (open_instance(name) for name in FMU_NAMES)
     for instance in (plant, observer, controller):
@@ -812,13 +802,7 @@ def test_invalid_parameters_fail_initialisation_with_message(fmpy_case_results: 
 
 def _step_failure_params():
     for case in STEP_FAILURE_CASES:
-        marks = []
-        if case.endswith("_inf"):
-            marks = [pytest.mark.xfail(strict=True, reason=(
-                "BUG: an infinite value reaches math.sin() before the non-finite guard, so the step ends "
-                "in an uncaught ValueError ('math domain error') -> fmi2Fatal instead of the block's "
-                "'became non-finite' report"))]
-        yield pytest.param(case, marks=marks)
+        yield pytest.param(case)
 
 
 @pytest.mark.parametrize("case", list(_step_failure_params()))
@@ -897,6 +881,7 @@ def test_fmus_are_self_contained(fmu_paths: dict[str, Path], tmp_path: Path) -> 
     assert folder["observer_fmu"] == slave_dirs["cdf_observer_slave"]
     assert folder["controller_fmu"] == slave_dirs["fas_controller_slave"]
     assert len(set(slave_dirs.values())) == 3
+    assert folder["fascdf_common"] == slave_dirs["manipulator_slave"]  # loaded first, then reused
     # and the results are the blocks' own
     plant = result["runs"]["Manipulator"]
     assert plant["time"][-1] == pytest.approx(0.01)
@@ -1030,7 +1015,7 @@ def test_libcosim_plant_alone_matches_core(libcosim_single_results: dict[str, An
     assert run["ok"] and run["time_ns"] == 1_000_000_000
     values = run["values"]["plant"]
     expected = core_plant_trajectory(1e-3, 1000)[-1]
-    for name, e in zip(("y", "y_dot", "d1", "d2"), expected):
+    for name, e in zip(("y", "y_dot", "d1", "d2"), expected, strict=True):
         assert_close(values[name], e, 1e-9, name)
 
 
