@@ -1,0 +1,104 @@
+/*
+ * manipulator_core.h - numerics of the single-link manipulator (30) with the
+ * disturbances (15)-(16), a C transcription of plant_fmu/manipulator.py (no FMI here).
+ *
+ *     y'' + (sigma/a) y' + (Mgl/a) sin y = u/a + d1(t) + d2(t)        (30)
+ *     mu' = W mu,  d1 = S mu                                           (16)
+ *
+ * mu is propagated exactly with expm(W dt); [y, y'] is integrated with classical RK4 at
+ * equal sub-steps of at most max_substep, u held over the communication step. Every
+ * operation is written in the same order as the Python core (ManipulatorPlant.advance),
+ * so both agree to round-off.
+ */
+#ifndef MANIPULATORC_CORE_H
+#define MANIPULATORC_CORE_H
+
+#include <stddef.h>
+
+#include "model_variables.h" /* MC_Q_MAX */
+
+typedef enum { MC_D2_TRIANGLE, MC_D2_SQUARE, MC_D2_SINE, MC_D2_NONE } mc_d2_shape;
+
+/* Names of the shapes, in mc_d2_shape order, and their list as the messages print it. */
+extern const char *const MC_D2_SHAPE_NAMES[4];
+#define MC_D2_SHAPE_LIST "triangle, square, sine, none"
+
+/* d2(t): periodic, bounded, zero at t = 0 (BoundedDisturbance in the Python core). */
+typedef struct {
+    mc_d2_shape shape;
+    double amplitude;
+    double frequency; /* [Hz] */
+} mc_d2;
+
+/* The parameters of the plant, exactly the FMI parameters of the FMU. */
+typedef struct {
+    double a, sigma, M, g, l;
+    double y0, y_dot0;
+    int q;
+    double W[MC_Q_MAX][MC_Q_MAX]; /* leading q x q block used */
+    double S[MC_Q_MAX];
+    double mu0[MC_Q_MAX];
+    const char *d2_shape;
+    double d2_amplitude, d2_frequency;
+    double max_substep;
+} mc_parameters;
+
+/* expm(W dt) and the rows S expm(W dt/2), S expm(W dt), for one sub-step length. */
+typedef struct {
+    int valid;
+    double dt;
+    double full[MC_Q_MAX][MC_Q_MAX];
+    double s_half[MC_Q_MAX];
+    double s_full[MC_Q_MAX];
+} mc_propagator;
+
+/* A few sub-step lengths are cached (variable communication steps cycle through them). */
+#define MC_PROPAGATOR_CACHE_SIZE 8
+
+typedef struct {
+    int q;
+    double W[MC_Q_MAX][MC_Q_MAX];
+    double S[MC_Q_MAX];
+    double inv_a, kd, kg; /* 1/a, sigma/a, M g l/a */
+    mc_d2 d2;
+    double max_substep;
+    double y, y_dot, mu[MC_Q_MAX];
+    double time;
+    mc_propagator cache[MC_PROPAGATOR_CACHE_SIZE];
+    int cache_next; /* round-robin replacement */
+} mc_plant;
+
+/* Status of mc_plant_advance. */
+typedef enum { MC_ADVANCE_OK, MC_ADVANCE_BAD_STEP, MC_ADVANCE_TOO_MANY_SUBSTEPS } mc_advance_status;
+
+/*
+ * Check every parameter. Writes "; "-separated messages that name the offending
+ * parameters into msg (always NUL-terminated, truncated to size) and returns how many
+ * problems were found (0: the parameters are valid).
+ */
+int mc_check_parameters(const mc_parameters *p, char *msg, size_t size);
+
+/* Set up the plant from checked parameters at start_time. */
+void mc_plant_init(mc_plant *plant, const mc_parameters *p, double start_time);
+
+/* Integrate from current_time to current_time + step with u held. */
+mc_advance_status mc_plant_advance(mc_plant *plant, double current_time, double step, double u);
+
+/* d1 = S mu now, and d2 at time t. */
+double mc_plant_d1(const mc_plant *plant);
+double mc_d2_value(const mc_d2 *d2, double t);
+
+/* Shape name -> shape; returns 0 on success, -1 for an unknown name. */
+int mc_parse_d2_shape(const char *name, mc_d2_shape *shape);
+
+/*
+ * Matrix exponential of the leading n x n block of A (n <= MC_Q_MAX) into E, accurate to
+ * (nearly always correctly rounded) double precision: scaling and squaring with a Taylor
+ * series, evaluated in long double. Non-finite input gives NaN entries.
+ */
+void mc_expm(int n, const double A[MC_Q_MAX][MC_Q_MAX], double E[MC_Q_MAX][MC_Q_MAX]);
+
+/* Shortest "%.*g" text of x that reads back as x ("0.03", "-1", "nan", "inf"). */
+void mc_format_double(double x, char *buffer, size_t size);
+
+#endif
