@@ -210,15 +210,35 @@ def _check_connections(connections: list[Connection], interfaces: dict[str, FmuI
                             f"(connections[{targets[c.target]}])", "connect each input once")
         targets[c.target] = i
         if src.unit and dst.unit and src.unit != dst.unit and c.scale == 1.0:
+            factor = conversion_factor(interfaces[c.source[0]], src.unit, interfaces[c.target[0]], dst.unit)
+            hint = f" (from the FMUs' unit definitions: {factor:.12g})" if factor is not None else ""
             raise UserError(where, field, f"unit mismatch: {c.source[0]}.{c.source[1]} is in {src.unit}, "
                             f"{c.target[0]}.{c.target[1]} in {dst.unit}",
-                            "give the conversion as {connect = ..., scale = FACTOR}")
+                            f"give the conversion as {{connect = \"{c}\", scale = FACTOR}}{hint}")
     warnings = []
     for name, interface in interfaces.items():
         for input_name in interface.inputs():
             if (name, input_name) not in targets:
                 warnings.append(f"{where}: input {name}.{input_name} is not connected; it keeps its start value")
     return warnings
+
+
+def _base_unit(interface: FmuInterface, unit: str) -> tuple[tuple[int, ...], float, float] | None:
+    for definition in interface.model_description.unitDefinitions or []:
+        if definition.name == unit and definition.baseUnit is not None:
+            b = definition.baseUnit
+            exponents = tuple(int(getattr(b, k) or 0) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"))
+            return exponents, float(b.factor if b.factor is not None else 1.0), float(b.offset or 0.0)
+    return None
+
+
+def conversion_factor(source: FmuInterface, source_unit: str, target: FmuInterface,
+                      target_unit: str) -> float | None:
+    """target = factor * source, when both units are defined, compatible and offset-free."""
+    a, b = _base_unit(source, source_unit), _base_unit(target, target_unit)
+    if a is None or b is None or a[0] != b[0] or a[2] or b[2]:
+        return None
+    return a[1] / b[1]
 
 
 def _recorded_signals(scenario: Scenario, interfaces: dict[str, FmuInterface], where: str) -> list[str]:

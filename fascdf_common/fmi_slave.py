@@ -60,8 +60,10 @@ _CAUSALITY = {
 }
 
 #: FMI 2 UnitDefinitions: SI base-unit exponents (kg, m, s, rad) of every unit we use.
-_BASE_UNITS: dict[str, dict[str, int]] = {
+_BASE_UNITS: dict[str, dict[str, int | float]] = {
     "rad": {"rad": 1},
+    "deg": {"rad": 1, "factor": 0.017453292519943295},
+    "deg/s": {"rad": 1, "s": -1, "factor": 0.017453292519943295},
     "rad/s": {"rad": 1, "s": -1},
     "rad/s2": {"rad": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},

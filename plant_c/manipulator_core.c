@@ -440,7 +440,9 @@ mc_advance_status mc_plant_advance(mc_plant *plant, double current_time, double 
 
     y = plant->y;
     v = plant->y_dot;
-    memcpy(mu, plant->mu, sizeof mu);
+    for (i = 0; i < q; ++i) {
+        mu[i] = plant->mu[i];
+    }
     d_start = dot(q, plant->S, mu) + mc_d2_value(&plant->d2, current_time);
     for (j = 0; j < n; ++j) {
         double t0 = current_time + (double)j * dt;
@@ -467,12 +469,16 @@ mc_advance_status mc_plant_advance(mc_plant *plant, double current_time, double 
         for (i = 0; i < q; ++i) { /* mu <- expm(W dt) mu */
             next_mu[i] = dot(q, prop->full[i], mu);
         }
-        memcpy(mu, next_mu, sizeof mu);
+        for (i = 0; i < q; ++i) {
+            mu[i] = next_mu[i];
+        }
         d_start = d_end;
     }
     plant->y = y;
     plant->y_dot = v;
-    memcpy(plant->mu, mu, sizeof mu);
+    for (i = 0; i < q; ++i) {
+        plant->mu[i] = mu[i];
+    }
     plant->time = current_time + step;
     return MC_ADVANCE_OK;
 }

@@ -1,7 +1,8 @@
 """Tiny FMUs for schedule tests, built with the project's own FMI glue (tests only).
 
 `ToySource` outputs sin(t) (no inputs); `ToyGain` outputs k * u (direct feedthrough);
-`ToyDelay` outputs the input it had at the start of the step (no feedthrough).
+`ToyDelay` outputs the input it had at the start of the step (no feedthrough);
+`ToyVendorPlant` is the manipulator with a vendor's names and units (theta [deg], tau).
 Each script has a unique module name, as every pythonfmu FMU in a process must.
 """
 from __future__ import annotations
@@ -64,6 +65,32 @@ class ToyDelay(BlockSlave):
         self.values["y"] = self.values["u"]
         return True
 ''',
+    "toy_vendor_plant_slave": '''
+import math
+from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from plant_fmu.manipulator import ManipulatorPlant
+
+DEG = 180.0 / math.pi
+
+
+class ToyVendorPlant(BlockSlave):
+    """The paper's manipulator as a vendor would ship it: other names, degrees."""
+
+    output_dependencies = {"theta": (), "theta_dot": ()}
+
+    def __init__(self, **kwargs):
+        super().__init__([
+            VariableSpec("tau", "input", 0.0, "joint torque", "N.m"),
+            VariableSpec("theta", "output", 0.5 * DEG, "joint angle", "deg"),
+            VariableSpec("theta_dot", "output", -0.2 * DEG, "joint speed", "deg/s"),
+        ], **kwargs)
+        self.plant = ManipulatorPlant()
+
+    def do_step(self, current_time, step_size):
+        self.plant.advance(current_time, step_size, self.values["tau"])
+        self.values["theta"], self.values["theta_dot"] = self.plant.y * DEG, self.plant.y_dot * DEG
+        return True
+''',
 }
 
 
@@ -78,5 +105,6 @@ def build_toy_fmus(folder: Path) -> dict[str, Path]:
     for module, source in SOURCES.items():
         script = scripts / f"{module}.py"
         script.write_text(source)
-        paths[module] = Path(FmuBuilder.build_FMU(script, dest=folder, project_files=[COMMON_PACKAGE]))
+        extra = [COMMON_PACKAGE.parent / "plant_fmu"] if "vendor" in module else []
+        paths[module] = Path(FmuBuilder.build_FMU(script, dest=folder, project_files=[COMMON_PACKAGE, *extra]))
     return {p.stem: p for p in paths.values()}
