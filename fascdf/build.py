@@ -15,6 +15,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 COMMON_PACKAGE = PROJECT_ROOT / "fascdf_common"
@@ -45,21 +46,29 @@ BLOCKS: tuple[BlockSource, ...] = (
 )
 
 
-def source_digest(block: BlockSource) -> str:
+def is_fmi3_only(name: str) -> bool:
+    """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
+    return name.endswith("_slave3.py") or name.endswith("fmi3_slave.py")
+
+
+def source_digest(block: BlockSource, fmi3: bool = False) -> str:
     """SHA-256 over every bundled source file, in a fixed order."""
     digest = hashlib.sha256()
     for folder in (block.package_dir, COMMON_PACKAGE):
         for path in sorted(folder.rglob("*.py")):
+            if not fmi3 and is_fmi3_only(path.name):
+                continue
             digest.update(path.relative_to(PROJECT_ROOT).as_posix().encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
 
 
-def _normalise_archive(path: Path) -> None:
-    """Rewrite the FMU zip with sorted entries and fixed timestamps (reproducible bytes)."""
+def _normalise_archive(path: Path, exclude: Callable[[str], bool] | None = None) -> None:
+    """Rewrite the FMU zip with sorted entries and fixed timestamps (reproducible bytes),
+    leaving out the entries `exclude` names."""
     with zipfile.ZipFile(path) as original:
         entries = sorted((info.filename, original.read(info)) for info in original.infolist()
-                         if not info.is_dir())
+                         if not info.is_dir() and not (exclude and exclude(info.filename)))
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as rewritten:
         for name, data in entries:
@@ -87,18 +96,25 @@ def build_block(block: BlockSource, out_dir: Path) -> Path:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
+    previous = os.environ.get("FASCDF_BUILD_DIGEST")
     os.environ["FASCDF_BUILD_DIGEST"] = source_digest(block)
-    with tempfile.TemporaryDirectory(prefix="fascdf_build_") as staging:
-        built = FmuBuilder.build_FMU(
-            block.script_path,
-            dest=Path(staging) / target.name,
-            project_files=[block.package_dir, COMMON_PACKAGE],
-            needsExecutionTool="true",
-            canHandleVariableCommunicationStepSize="true",
-            canBeInstantiatedOnlyOncePerProcess="false",
-        )
-        _normalise_archive(Path(built))
-        _atomic_write(target, Path(built).read_bytes())
+    try:
+        with tempfile.TemporaryDirectory(prefix="fascdf_build_") as staging:
+            built = FmuBuilder.build_FMU(
+                block.script_path,
+                dest=Path(staging) / target.name,
+                project_files=[block.package_dir, COMMON_PACKAGE],
+                needsExecutionTool="true",
+                canHandleVariableCommunicationStepSize="true",
+                canBeInstantiatedOnlyOncePerProcess="false",
+            )
+            _normalise_archive(Path(built), exclude=is_fmi3_only)
+            _atomic_write(target, Path(built).read_bytes())
+    finally:
+        if previous is None:
+            os.environ.pop("FASCDF_BUILD_DIGEST", None)
+        else:
+            os.environ["FASCDF_BUILD_DIGEST"] = previous
     sys.modules.pop(block.script_path.stem, None)  # the builder imported the script
     return target
 

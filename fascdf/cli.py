@@ -26,9 +26,20 @@ def _progress_bar(total: int, quiet: bool):
 
 
 def command_build(args: argparse.Namespace) -> int:
-    from fascdf.build import build_all
+    out = Path(args.out) if args.out else (Path("fmus") / "fmi3" if args.fmi == 3 else Path("fmus"))
+    if args.fmi == 3:
+        from fascdf.build_fmi3 import build_all_fmi3
 
-    for path in build_all(Path(args.out)):
+        paths = build_all_fmi3(out)
+    else:
+        from fascdf.build import build_all
+
+        paths = build_all(out)
+        if not args.no_c:
+            from fascdf.build_c import build_c_plant
+
+            paths.append(build_c_plant(out))
+    for path in paths:
         print(f"built {path}")
     return 0
 
@@ -142,7 +153,9 @@ def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="fascdf", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
     build = sub.add_parser("build", help="build the FMUs into fmus/")
-    build.add_argument("--out", default="fmus", help="output folder (default fmus/)")
+    build.add_argument("--out", default=None, help="output folder (default fmus/, or fmus/fmi3/ with --fmi 3)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
+    build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
     build.set_defaults(func=command_build)
     for name, func, text in (("run", command_run, "run a scenario (.toml or .ssp)"),
                              ("explain", command_explain, "print the co-simulation schedule"),

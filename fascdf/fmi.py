@@ -31,6 +31,10 @@ class Variable:
     description: str
     minimum: float | None = None
     maximum: float | None = None
+    #: FMI 3 only (None for FMI 2): the declared type (Float64, Int32, ...) and, for an element
+    #: of an array (name "W[1,2]"), its row-major index in the array at value_reference.
+    fmi_type: str | None = field(default=None, repr=False)
+    element: int | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -85,9 +89,12 @@ def read_interface(path: Path, where: str, field_name: str) -> FmuInterface:
     if md.coSimulation is None:
         raise UserError(where, field_name, f"{path} is Model Exchange only",
                         "export the model as an FMI Co-Simulation FMU")
+    if md.fmiVersion.startswith("3."):
+        from fascdf.fmi3 import interface_from_fmi3
+        return interface_from_fmi3(path, md, where, field_name)
     if not md.fmiVersion.startswith("2."):
-        raise UserError(where, field_name, f"{path} is FMI {md.fmiVersion}; this master runs FMI 2.0 FMUs",
-                        "export the model as FMI 2.0 Co-Simulation")
+        raise UserError(where, field_name, f"{path} is FMI {md.fmiVersion}; this master runs FMI 2.0 and 3.0 FMUs",
+                        "export the model as FMI 2.0 or 3.0 Co-Simulation")
     variables = {}
     for v in md.modelVariables:
         variables[v.name] = Variable(
@@ -271,3 +278,11 @@ class Instance:
         finally:
             _LOG_SINKS.pop(self._log_key, None)
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+
+def open_instance(interface: FmuInterface, name: str, unpack_root: Path) -> Any:
+    """Instance (FMI 2.0) or fascdf.fmi3.Instance3 (FMI 3.0) of a component: the same methods."""
+    if interface.fmi_version.startswith("3."):
+        from fascdf.fmi3 import Instance3
+        return Instance3(interface, name, unpack_root)
+    return Instance(interface, name, unpack_root)

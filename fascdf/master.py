@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from fascdf.errors import SimulationError
-from fascdf.fmi import FmiCallError, Instance
+from fascdf.fmi import FmiCallError, Instance, open_instance
 from fascdf.system import System
 
 ProgressCallback = Callable[[int, int], None]
@@ -92,7 +92,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     try:
         for name in interfaces:
             try:
-                instances[name] = Instance(interfaces[name], name, unpack_root)
+                instances[name] = open_instance(interfaces[name], name, unpack_root)
             except FmiCallError as failure:
                 raise SimulationError(name, "", start, f"instantiation failed ({_messages(failure)})") from None
         _initialise(system, instances, slot_of, current)

@@ -49,7 +49,7 @@ class Schedule:
                 parts.append("set held inputs (values at t_k): " + ", ".join(l.connection.target[1] for l in held))
             if direct:
                 parts.append("set direct inputs (values at t_k+1): " + ", ".join(l.connection.target[1] for l in direct))
-            parts.append("fmi2DoStep(t_k, h)")
+            parts.append("doStep(t_k, h)")
             parts.append("get outputs (values at t_k+1)")
             lines.append(f"  {i}. {name}: " + "; ".join(parts))
         lines.append("Connections:")

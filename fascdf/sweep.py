@@ -292,15 +292,15 @@ def prepare(spec: SweepSpec) -> Prepared:
     from fascdf.scenario import load_scenario, split_reference
     from fascdf.system import SETTABLE, assemble, coerce_value
 
-    if not spec.grid and not spec.n_random:
-        raise UserError("fascdf sweep", "", "nothing to sweep",
-                        'give --grid NAME=START:STOP:COUNT (or A,B,C) and/or --random N --dist "NAME=normal(mu,sigma)"')
     if spec.n_random < 0:
         raise UserError("--random", str(spec.n_random), "must be >= 1")
     if spec.n_random and not spec.dists:
         raise UserError("--random", str(spec.n_random), "no --dist given", 'add e.g. --dist "plant.mu0[1]=normal(1,0.2)"')
     if spec.dists and not spec.n_random:
         raise UserError("--dist", spec.dists[0].text, "needs --random N (the number of samples)")
+    if not spec.grid and not spec.n_random:
+        raise UserError("fascdf sweep", "", "nothing to sweep",
+                        'give --grid NAME=START:STOP:COUNT (or A,B,C) and/or --random N --dist "NAME=normal(mu,sigma)"')
     if spec.seed is not None and not spec.n_random:
         raise UserError("--seed", str(spec.seed), "needs --random N (the seed is for the Monte-Carlo samples)")
     seen: dict[str, str] = {}
@@ -481,6 +481,48 @@ def _worker_address() -> str:
         return f"pid {os.getpid()}"
 
 
+_EXIT_GUARD: list[Any] = []
+
+
+def _install_exit_guard() -> None:
+    """End a dask worker process before the C exit handlers run.
+
+    A pythonfmu 0.7 library still loaded at exit (the first ones a process loads stay loaded,
+    and the master keeps every instance that returned fmi2Fatal) frees its interpreter state
+    twice: its static destructor runs from exit(), then its library destructor
+    (finalizePythonInterpreter) touches the freed block, which corrupts the heap ("free():
+    corrupted unsorted chunks" when the worker closes). The guard is the last Python atexit
+    handler to be registered, so it runs first: it flushes logging and the standard streams
+    and calls os._exit(0). Installed only inside a dask worker, never in the client.
+    """
+    if _EXIT_GUARD or os.environ.get("FASCDF_SWEEP_NO_EXIT_GUARD"):
+        return
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except Exception:
+        return
+    import atexit
+
+    def guard() -> None:
+        import logging
+
+        try:
+            logging.shutdown()
+        except Exception:
+            pass
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                pass
+        os._exit(0)
+
+    atexit.register(guard)
+    _EXIT_GUARD.append(guard)
+
+
 def run_task(task: dict[str, Any]) -> dict[str, Any]:
     """One run on a worker. Never raises: every failure is a plain-string error in the row."""
     from fascdf.master import run_system
@@ -490,6 +532,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     t0 = clock.perf_counter()
     row: dict[str, Any] = {"run_id": task["run_id"], "status": "error", "error": "", "indexes": {}}
     with _RUN_LOCK:
+        _install_exit_guard()
         cwd = os.getcwd()
         path_before = list(sys.path)
         try:
@@ -537,10 +580,20 @@ def _make_plugin_class() -> type:
     class FmuCachePlugin(WorkerPlugin):
         """Carries a sweep's FMUs (sha256 -> bytes) to every worker, present and future."""
 
-        def __init__(self, fmus: dict[str, bytes]) -> None:
+        def __init__(self, fmus: dict[str, bytes], ignore_sigint: bool = False) -> None:
             self.fmus = fmus
+            self.ignore_sigint = ignore_sigint
 
         def setup(self, worker: Any) -> None:
+            if self.ignore_sigint:
+                # local workers share the terminal's process group: Ctrl-C is the client's to
+                # handle (stop, keep the table, --resume later), not a crash of every worker
+                import signal
+
+                try:
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)
+                except ValueError:
+                    pass
             for sha, data in self.fmus.items():
                 store_fmu(sha, data)
 
@@ -742,7 +795,8 @@ def _connect(scheduler: str | None, workers: int | None, quiet: bool):
     n = workers or os.cpu_count() or 1
     with dask.config.set(LOCAL_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               scheduler_port=0, dashboard_address=None,
+                               scheduler_port=0, dashboard_address="127.0.0.1:0",  # the HTTP server: ephemeral
+                               scheduler_kwargs={"dashboard": False},
                                silence_logs=logging.CRITICAL if quiet else logging.ERROR)
     try:
         client = Client(cluster)
@@ -791,16 +845,17 @@ class _Progress:
                             desc="sweep")
             self._postfix()
 
-    def _postfix(self) -> None:
+    def _postfix(self, refresh: bool = True) -> None:
         if self.bar is not None:
-            self.bar.set_postfix_str(f"done {self.done}, failed {self.failed}, remaining {self.total - self.done}")
+            self.bar.set_postfix_str(f"done {self.done}, failed {self.failed}, remaining {self.total - self.done}",
+                                     refresh=refresh)
 
     def update(self, ok: bool) -> None:
         self.done += 1
         self.failed += 0 if ok else 1
         if self.bar is not None:
+            self._postfix(refresh=False)
             self.bar.update(1)
-            self._postfix()
 
     def close(self) -> None:
         if self.bar is not None:
@@ -875,7 +930,8 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
                 if scheduler and not quiet:
                     for warning in _cluster_warnings(client):
                         print(f"warning: {warning}", file=sys.stderr)
-                ok, failed, interrupted = _execute(client, prepared, pending, writer, progress, purge)
+                ok, failed, interrupted = _execute(client, prepared, pending, writer, progress, purge,
+                                                   local=cluster is not None)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -896,11 +952,11 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
 
 
 def _execute(client: Any, prepared: Prepared, pending: list[Run], writer: TableWriter,
-             progress: _Progress, purge: bool = True) -> tuple[int, int, bool]:
+             progress: _Progress, purge: bool = True, local: bool = False) -> tuple[int, int, bool]:
     from distributed import KilledWorker, as_completed
 
     plugin_name = f"fascdf-fmus-{uuid.uuid4().hex[:12]}"
-    client.register_plugin(__getattr__("FmuCachePlugin")(prepared.fmu_bytes), name=plugin_name)
+    client.register_plugin(__getattr__("FmuCachePlugin")(prepared.fmu_bytes, ignore_sigint=local), name=plugin_name)
     token = uuid.uuid4().hex[:8]
     common = {"scenario": prepared.scenario, "fmus": prepared.fmu_hashes, "overrides": dict(prepared.spec.overrides),
               "stop_time": prepared.spec.stop_time, "step": prepared.spec.step, "plugin": plugin_name,

@@ -1,0 +1,128 @@
+"""`fascdf build --fmi 3`: the same three blocks as FMI 3.0 Co-Simulation FMUs (pythonfmu3).
+
+Each FMI 3 FMU bundles what its FMI 2 FMU bundles (the block's package, the shared
+fascdf_common, the FMI 2 slave script top-level under its FMI 2 name) plus its FMI 3 slave
+script (manipulator_slave3, cdf_observer_slave3, fas_controller_slave3). pythonfmu3 embeds
+itself as the package `pythonfmu3`, which does not clash with the FMI 2 FMUs' `pythonfmu`;
+the FMI 3 FMUs also carry pythonfmu's pure-Python files, because the FMI 2 glue they reuse
+(fascdf_common.fmi_slave) imports pythonfmu. Identical names across FMUs hold identical
+code (a process loading both kinds shares one copy of each module, as the FMI 2 FMUs already
+share fascdf_common).
+
+Builds are reproducible like fascdf.build's (its helpers are reused): the instantiation
+token is derived from the bundled sources and the pythonfmu/pythonfmu3 versions, the
+archive is rewritten with fixed timestamps and sorted entries, and written atomically.
+Each FMU is built in a fresh interpreter: pythonfmu3's builder imports the slave script
+from a temporary folder it deletes afterwards, and packages cached from there (or from an
+FMI 2 build in the same process) would shadow the sources of the next build; the
+subprocess also keeps FASCDF_BUILD_DIGEST out of the caller's environment.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from fascdf.build import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource, _atomic_write, \
+    _normalise_archive, source_digest
+
+
+@dataclass(frozen=True)
+class Block3Source:
+    """An FMI 3 block: its FMI 3 slave script next to the FMI 2 block it wraps."""
+
+    fmi2: BlockSource
+    script: str
+
+    @property
+    def fmu_name(self) -> str:
+        return self.fmi2.fmu_name
+
+    @property
+    def script_path(self) -> Path:
+        return self.fmi2.package_dir / self.script
+
+
+BLOCKS3: tuple[Block3Source, ...] = tuple(
+    Block3Source(block, Path(block.script).stem + "3.py") for block in FMI2_BLOCKS)
+
+#: pythonfmu3 builder options (its defaults would write canHandleVariableCommunicationStepSize="false").
+BUILD_OPTIONS = {
+    "needsExecutionTool": "true",
+    "canHandleVariableCommunicationStepSize": "true",
+    "canBeInstantiatedOnlyOncePerProcess": "false",
+}
+
+_BUILDER = r"""
+import json, sys
+from pathlib import Path
+from pythonfmu3.builder import FmuBuilder
+job = json.loads(sys.argv[1])
+built = FmuBuilder.build_FMU(job["script"], dest=job["dest"], project_files=job["project_files"], **job["options"])
+print(Path(built).resolve())
+"""
+
+
+def _versions() -> str:
+    from importlib.metadata import version
+
+    return f"pythonfmu3 {version('pythonfmu3')}; pythonfmu {version('pythonfmu')}"
+
+
+def source_digest3(block: Block3Source) -> str:
+    """SHA-256 over the bundled sources (fascdf.build.source_digest) and the generator versions."""
+    digest = hashlib.sha256()
+    digest.update(source_digest(block.fmi2, fmi3=True).encode())
+    digest.update(_versions().encode())
+    return digest.hexdigest()
+
+
+def _pythonfmu_sources(staging: Path) -> Path:
+    """pythonfmu's pure-Python files (what pythonfmu's own builder embeds), as a package folder."""
+    import pythonfmu
+
+    package = staging / "pythonfmu"
+    package.mkdir()
+    for source in sorted(Path(pythonfmu.__file__).parent.glob("*.py")):
+        shutil.copyfile(source, package / source.name)
+    return package
+
+
+def build_block3(block: Block3Source, out_dir: Path) -> Path:
+    """Build one block into out_dir/<fmu_name>.fmu (FMI 3.0 Co-Simulation) and return its path."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{block.fmu_name}.fmu"
+    with tempfile.TemporaryDirectory(prefix="fascdf_build3_") as staging_name:
+        staging = Path(staging_name)
+        job = {
+            "script": str(block.script_path),
+            "dest": str(staging / "out"),
+            "project_files": [str(block.fmi2.package_dir), str(COMMON_PACKAGE), str(block.fmi2.script_path),
+                              str(_pythonfmu_sources(staging))],
+            "options": BUILD_OPTIONS,
+        }
+        env = dict(os.environ, FASCDF_BUILD_DIGEST=source_digest3(block), PYTHONDONTWRITEBYTECODE="1")
+        done = subprocess.run([sys.executable, "-c", _BUILDER, json.dumps(job)], cwd=staging, env=env,
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise RuntimeError(f"building {target.name} (FMI 3) failed:\n{done.stderr.strip()}")
+        built = Path(done.stdout.strip().splitlines()[-1])
+        if built.name != target.name:
+            raise RuntimeError(f"pythonfmu3 built {built.name}, expected {target.name}")
+        _normalise_archive(built)
+        _atomic_write(target, built.read_bytes())
+    return target
+
+
+def build_all_fmi3(out_dir: Path) -> list[Path]:
+    """Manipulator.fmu, CdfObserver.fmu, FasController.fmu (FMI 3.0) into out_dir."""
+    return [build_block3(block, Path(out_dir)) for block in BLOCKS3]
+
+
+__all__ = ["BLOCKS3", "Block3Source", "PROJECT_ROOT", "build_all_fmi3", "build_block3", "source_digest3"]

@@ -1,0 +1,592 @@
+"""`fascdf rig-emulator`: plays a rig's real-time simulator for the RigInterface FMU.
+
+A separate process on 127.0.0.1 that speaks rig_fmu.protocol and runs the manipulator
+core (plant_fmu.manipulator.ManipulatorPlant) at a fixed internal tick (default 1e-4 s):
+
+- lockstep: each STEP(t, h, u) advances the plant exactly once with
+  ManipulatorPlant.advance(t, h, u) and max_substep = tick, the call the Manipulator FMU
+  makes, so the numbers are those of the plant FMU (h = n ticks: n RK4 sub-steps). A
+  repeated STEP (same sequence) is answered from the cache, never advanced twice.
+- free: after the first COMMAND the plant advances tick by tick against the wall clock
+  with the newest torque; a STATE goes out every publish period.
+
+A watchdog zeroes the torque and reports FLAG_WATCHDOG when no command arrived for
+--watchdog s (lockstep: the next STEP clears it, since it brings its own torque;
+free-running: latched until the next CONFIG). STOP zeroes the torque and idles the rig
+until the next CONFIG. Faults injected from options: --drop/--drop-in, --delay,
+--duplicate, --reorder (on the cyclic datagrams: outgoing STATE, or incoming STEP and
+COMMAND for --drop-in; the CONFIG and STOP handshakes are spared, so that a run can start
+and stop), --freeze-after (stop answering, stay alive), --die-after (exit). Every event is
+one line on stdout.
+
+Also runnable as `python -m fascdf.rig_emulator` (same options).
+"""
+from __future__ import annotations
+
+import argparse
+import heapq
+import math
+import random
+import select
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, TextIO
+
+try:
+    from rig_fmu import protocol as p
+except ImportError:  # the installed fascdf maps only its listed packages; rig_fmu lives beside it
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from rig_fmu import protocol as p
+
+from fascdf.errors import UserError
+
+DEFAULT_PORT = 47800
+EXIT_DIED = 3      # exit code of an injected death (--die-after)
+IDLE, ARMED, RUNNING = "idle", "armed", "running"
+MAX_CATCH_UP_TICKS = 2000   # free-running: ticks integrated per loop pass at most
+
+
+@dataclass
+class EmulatorOptions:
+    host: str = "127.0.0.1"
+    port: int = DEFAULT_PORT
+    mode: str = "lockstep"
+    tick: float = 1e-4
+    publish_period: float = 2e-4
+    watchdog: float = 0.25
+    drop: float = 0.0
+    drop_in: float = 0.0
+    delay: float = 0.0
+    delay_probability: float = 1.0
+    duplicate: float = 0.0
+    reorder: float = 0.0
+    reorder_hold: float = 0.05
+    freeze_after: float | None = None
+    freeze_after_datagrams: int | None = None
+    die_after: float | None = None
+    die_after_datagrams: int | None = None
+    seed: int = 0
+    once: bool = False
+
+    def check(self) -> None:
+        where = "rig-emulator"
+        if self.mode not in p.MODES:
+            raise UserError(where, "--mode", f"{self.mode!r} is not a mode", "use lockstep or free")
+        if not 0 <= self.port <= 65535:
+            raise UserError(where, "--port", f"{self.port} is not a UDP port", "use 1..65535, or 0 for any free port")
+        for name in ("tick", "watchdog", "publish_period"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise UserError(where, f"--{name.replace('_', '-')}", f"must be > 0, got {value}")
+        if self.publish_period < self.tick * (1 - 1e-9):
+            raise UserError(where, "--publish-period", f"{self.publish_period} is shorter than the tick {self.tick}")
+        for name in ("drop", "drop_in", "delay_probability", "duplicate", "reorder"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise UserError(where, f"--{name.replace('_', '-')}", f"is a probability, got {value}", "give 0..1")
+        for name in ("delay", "reorder_hold", "freeze_after", "die_after"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise UserError(where, f"--{name.replace('_', '-')}", f"must be >= 0 seconds, got {value}")
+        for name in ("freeze_after_datagrams", "die_after_datagrams"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise UserError(where, f"--{name.replace('_', '-')}", f"must be >= 0, got {value}")
+
+    def faults(self) -> str:
+        active = [f"{f.name}={getattr(self, f.name)}" for f in fields(self)
+                  if f.name in ("drop", "drop_in", "delay", "duplicate", "reorder", "freeze_after",
+                                "freeze_after_datagrams", "die_after", "die_after_datagrams")
+                  and getattr(self, f.name) not in (None, 0, 0.0)]
+        if self.delay and self.delay_probability < 1.0:
+            active.append(f"delay_probability={self.delay_probability}")
+        return ", ".join(active) or "none"
+
+
+def build_plant(values: dict[str, Any], tick: float):
+    """The emulated plant from a CONFIG's values: what the Manipulator FMU builds, max_substep = tick."""
+    from fascdf_common.manipulator import ManipulatorParameters
+    from plant_fmu.manipulator import BoundedDisturbance, ManipulatorPlant
+
+    q = values["q"]
+    W = [[values[f"W[{i},{j}]"] for j in range(1, q + 1)] for i in range(1, q + 1)]
+    S = [values[f"S[{j}]"] for j in range(1, q + 1)]
+    mu0 = [values[f"mu0[{j}]"] for j in range(1, q + 1)]
+    params = ManipulatorParameters(**{n: values[n] for n in ("a", "sigma", "M", "g", "l")})
+    d2 = BoundedDisturbance(values["d2_shape"], values["d2_amplitude"], values["d2_frequency"])
+    return ManipulatorPlant(params, values["y0"], values["y_dot0"], W, S, mu0, d2, tick, values["start_time"])
+
+
+def _default_config() -> dict[str, Any]:
+    values: dict[str, Any] = {"a": 0.03, "sigma": 0.12, "M": 0.1, "g": 9.8, "l": 0.15, "y0": 0.5, "y_dot0": -0.2,
+                              "q": 2, "d2_shape": "triangle", "d2_amplitude": 2.0, "d2_frequency": 2.0,
+                              "start_time": 0.0}
+    for name in p.CONFIG_FIELDS:
+        values.setdefault(name, 0.0)
+    values.update({"W[1,2]": 1.0, "W[2,1]": -1.0, "S[2]": 1.0, "mu0[1]": 1.0, "mu0[2]": -1.0})
+    return values
+
+
+_DEFAULT_CONFIG = _default_config()
+
+
+class RigEmulator:
+    """One emulated rig on a UDP socket. serve() runs until killed, --once, or --die-after."""
+
+    def __init__(self, options: EmulatorOptions, out: TextIO | None = None) -> None:
+        options.check()
+        self.options = options
+        self.out = out or sys.stdout
+        self.clock = time.monotonic
+        self.random = random.Random(options.seed)
+        self.sock: socket.socket | None = None
+        self.port = options.port
+        self.publish_every = max(1, round(options.publish_period / options.tick))
+        # session
+        self.state = IDLE
+        self.host_addr: tuple | None = None
+        self.config_sequence = -1
+        self.config_ack: tuple | None = None
+        self.plant = None
+        self.u = 0.0
+        self.tripped = False
+        self.last_applied = 0
+        self.last_command_rx = 0.0
+        self.last_command_send_time = 0.0
+        self.cached: tuple[float, list[float]] | None = None   # lockstep: (sim_time, payload) of the last reply
+        self.origin = 0.0
+        self.tick_index = 0
+        self.next_publish = 0
+        self.start_time = 0.0
+        self.rig_sequence = 0
+        # faults
+        self.first_config_time: float | None = None
+        self.frozen = False
+        self.outgoing: list[tuple[float, int, bytes, tuple]] = []
+        self.held: tuple[bytes, tuple, float] | None = None
+        self._order = 0
+        self.running = True
+        self.stats = dict(received=0, rejected=0, sent=0, dropped=0, dropped_in=0, delayed=0, duplicated=0,
+                          reordered=0, repeated_commands=0, stale_commands=0, watchdog_trips=0, stops=0)
+
+    # -- output ---------------------------------------------------------------------------------
+    def log(self, message: str) -> None:
+        print(f"rig-emulator: {message}", file=self.out, flush=True)
+
+    def warm_up(self) -> None:
+        """Import and exercise the plant core once, so the first CONFIG and STEP answer at once."""
+        plant = build_plant({**p.config_values(p.config_payload(_DEFAULT_CONFIG))}, self.options.tick)
+        plant.advance(0.0, self.options.tick, 0.0)
+
+    def bind(self) -> int:
+        """Warm up, bind, print the `listening on HOST:PORT` line; returns the port."""
+        self.warm_up()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        except OSError:
+            pass
+        try:
+            sock.bind((self.options.host, self.options.port))
+        except OSError as error:
+            sock.close()
+            raise UserError("rig-emulator", "--port", f"cannot bind {self.options.host}:{self.options.port} ({error})",
+                            "choose another --port, or stop the process using it") from None
+        sock.setblocking(False)
+        self.sock = sock
+        self.port = sock.getsockname()[1]
+        o = self.options
+        self.log(f"listening on {o.host}:{self.port} ({o.mode}, tick {o.tick:g} s, watchdog {o.watchdog:g} s"
+                 f"{f', publish every {self.publish_every * o.tick:g} s' if o.mode == 'free' else ''}; "
+                 f"faults: {o.faults()})")
+        return self.port
+
+    # -- sending, with the outgoing faults ------------------------------------------------------
+    def _state_payload(self, dwell: float) -> list[float]:
+        plant = self.plant
+        return [plant.y, plant.y_dot, plant.d1, plant.d2_at(plant.time), self.u, dwell]
+
+    def _flags(self) -> int:
+        flags = p.FLAG_FREE if self.options.mode == "free" else 0
+        if self.tripped:
+            flags |= p.FLAG_WATCHDOG
+        if self.state == IDLE:
+            flags |= p.FLAG_STOPPED
+        return flags
+
+    def _send(self, kind: int, flags: int, ack: int, echo_time: float, sim_time: float,
+              payload: list[float], addr: tuple) -> None:
+        self.rig_sequence += 1
+        now = self.clock()
+        data = p.encode(kind, flags, self.rig_sequence, ack, now, echo_time, sim_time, payload)
+        o, rnd = self.options, self.random
+        if kind != p.STATE:       # the handshake (CONFIG_ACK, STOP_ACK) is spared the faults
+            self._schedule(now, data, addr)
+            self._flush(now)
+            return
+        if o.drop and rnd.random() < o.drop:
+            self.stats["dropped"] += 1
+            return
+        due = now
+        if o.delay and rnd.random() < o.delay_probability:
+            due += o.delay
+            self.stats["delayed"] += 1
+        if o.reorder and self.held is None and rnd.random() < o.reorder:
+            self.held = (data, addr, now + o.reorder_hold)   # goes out after the next datagram
+            return
+        self._schedule(due, data, addr)
+        if o.duplicate and rnd.random() < o.duplicate:
+            self._schedule(due, data, addr)
+            self.stats["duplicated"] += 1
+        if self.held is not None:
+            held_data, held_addr, _ = self.held
+            self.held = None
+            self._schedule(due, held_data, held_addr)
+            self.stats["reordered"] += 1
+        self._flush(now)
+
+    def _schedule(self, due: float, data: bytes, addr: tuple) -> None:
+        self._order += 1
+        heapq.heappush(self.outgoing, (due, self._order, data, addr))
+
+    def _flush(self, now: float) -> None:
+        if self.held is not None and now >= self.held[2]:   # nothing came after it: just late
+            self._schedule(now, self.held[0], self.held[1])
+            self.held = None
+        while self.outgoing and self.outgoing[0][0] <= now:
+            _, _, data, addr = heapq.heappop(self.outgoing)
+            try:
+                self.sock.sendto(data, addr)
+                self.stats["sent"] += 1
+            except OSError:
+                pass
+
+    def _reply_rejected(self, datagram: p.Datagram, addr: tuple, kind: int) -> None:
+        sim_time = self.plant.time if self.plant is not None else 0.0
+        payload = self._state_payload(0.0) if self.plant is not None else []
+        self._send(kind, self._flags() | p.FLAG_REJECTED, datagram.sequence, datagram.send_time, sim_time,
+                   payload, addr)
+
+    # -- requests -------------------------------------------------------------------------------------
+    def _handle(self, data: bytes, addr: tuple, now: float) -> None:
+        datagram, reason = p.decode(data)
+        if datagram is None:
+            self.stats["rejected"] += 1
+            if self.stats["rejected"] <= 5:
+                self.log(f"rejected a datagram from {addr[0]}:{addr[1]}: {reason}")
+            return
+        self.stats["received"] += 1
+        if self.frozen:
+            if datagram.kind in (p.STOP, p.CONFIG):
+                self.log(f"frozen: ignored {p.KIND_NAMES[datagram.kind]} from {addr[0]}:{addr[1]} "
+                         f"(sequence {datagram.sequence})")
+            return
+        if self.options.drop_in and datagram.kind in (p.STEP, p.COMMAND) and self.random.random() < self.options.drop_in:
+            self.stats["dropped_in"] += 1
+            return
+        handler = {p.CONFIG: self._configure, p.STEP: self._step, p.COMMAND: self._command,
+                   p.STOP: self._stop}.get(datagram.kind)
+        if handler is None:
+            self.stats["rejected"] += 1
+            if self.stats["rejected"] <= 5:
+                self.log(f"rejected a {p.KIND_NAMES[datagram.kind]} from {addr[0]}:{addr[1]}: not a request")
+            return
+        handler(datagram, addr, now)
+
+    def _configure(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
+        if addr == self.host_addr and datagram.sequence == self.config_sequence and self.config_ack is not None:
+            sim_time, payload, flags = self.config_ack   # a repeated CONFIG: same answer, no reset
+            self._send(p.CONFIG_ACK, flags, datagram.sequence, datagram.send_time, sim_time, payload, addr)
+            return
+        wants_free = bool(datagram.flags & p.FLAG_FREE)
+        if wants_free != (self.options.mode == "free"):
+            self.log(f"refused CONFIG from {addr[0]}:{addr[1]}: it asks for "
+                     f"{'free' if wants_free else 'lockstep'} mode, this rig runs {self.options.mode}")
+            self._reply_rejected(datagram, addr, p.CONFIG_ACK)
+            return
+        try:
+            values = p.config_values(datagram.payload)
+            plant = build_plant(values, self.options.tick)
+        except (ValueError, KeyError) as error:
+            self.log(f"refused CONFIG from {addr[0]}:{addr[1]}: {error}")
+            self._reply_rejected(datagram, addr, p.CONFIG_ACK)
+            return
+        if self.host_addr is not None and addr != self.host_addr and self.state != IDLE:
+            self.log(f"new host {addr[0]}:{addr[1]} takes over from {self.host_addr[0]}:{self.host_addr[1]}")
+        if self.first_config_time is None:
+            self.first_config_time = now
+        self.host_addr, self.config_sequence = addr, datagram.sequence
+        self.plant, self.u, self.tripped, self.cached = plant, 0.0, False, None
+        self.last_applied = datagram.sequence
+        self.start_time = values["start_time"]
+        self.state = ARMED
+        payload = self._state_payload(0.0)
+        payload[p.P_TICK] = self.options.tick
+        self.config_ack = (plant.time, payload, self._flags())
+        self.log(f"CONFIG from {addr[0]}:{addr[1]}: y0 {values['y0']:g}, y_dot0 {values['y_dot0']:g}, d2 "
+                 f"{values['d2_shape']} {values['d2_amplitude']:g} @ {values['d2_frequency']:g} Hz, start "
+                 f"{self.start_time:g} s; armed")
+        self._send(p.CONFIG_ACK, self._flags(), datagram.sequence, datagram.send_time, plant.time, payload, addr)
+
+    def _not_running(self, datagram: p.Datagram, addr: tuple) -> bool:
+        if self.state == IDLE or addr != self.host_addr:
+            self._reply_rejected(datagram, addr, p.STATE)
+            return True
+        return False
+
+    def _step(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
+        if self.options.mode != "lockstep" or self._not_running(datagram, addr):
+            if self.options.mode != "lockstep":
+                self._reply_rejected(datagram, addr, p.STATE)
+            return
+        if datagram.sequence == self.last_applied and self.cached is not None:
+            self.stats["repeated_commands"] += 1          # the host missed our reply: send it again
+            sim_time, payload = self.cached
+            payload = list(payload)
+            payload[p.P_DWELL] = self.clock() - now
+            self._send(p.STATE, self._flags(), datagram.sequence, datagram.send_time, sim_time, payload, addr)
+            return
+        if datagram.sequence <= self.last_applied:
+            self.stats["stale_commands"] += 1
+            return
+        u, h = datagram.payload[p.P_U], datagram.payload[p.P_H]
+        if self.tripped:
+            self.tripped = False
+            self.log(f"watchdog cleared by STEP {datagram.sequence}")
+        try:
+            self.plant.advance(datagram.sim_time, h, u)
+        except ValueError as error:
+            self.log(f"refused STEP {datagram.sequence}: {error}")
+            self._reply_rejected(datagram, addr, p.STATE)
+            return
+        self.state = RUNNING
+        self.u = u
+        self.last_applied = datagram.sequence
+        self.last_command_rx = self.clock()   # the watchdog counts from the end of the step
+        self.last_command_send_time = datagram.send_time
+        payload = self._state_payload(self.last_command_rx - now)
+        self.cached = (self.plant.time, payload)
+        self._send(p.STATE, self._flags(), datagram.sequence, datagram.send_time, self.plant.time, payload, addr)
+
+    def _command(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
+        if self.options.mode != "free":
+            self._reply_rejected(datagram, addr, p.STATE)
+            return
+        if self._not_running(datagram, addr):
+            return
+        if self.state == ARMED:
+            self.state = RUNNING
+            self.origin = now
+            self.tick_index = 0
+            self.next_publish = 0
+            self.last_command_rx = now
+            self.log(f"running free at rig time {self.plant.time:g} s")
+        if datagram.sequence <= self.last_applied:
+            self.stats["stale_commands"] += 1
+            return
+        self.last_applied = datagram.sequence
+        self.last_command_rx = now
+        self.last_command_send_time = datagram.send_time
+        if not self.tripped:
+            self.u = datagram.payload[p.P_U]
+
+    def _stop(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
+        sim_time = self.plant.time if self.plant is not None else 0.0
+        if addr == self.host_addr and self.state != IDLE:
+            self.u = 0.0
+            self.state = IDLE
+            self.stats["stops"] += 1
+            self.log(f"STOP from {addr[0]}:{addr[1]} (sequence {datagram.sequence}) at rig time {sim_time:.6g} s: "
+                     f"torque zeroed, idle")
+        payload = self._state_payload(0.0) if self.plant is not None else []
+        self._send(p.STOP_ACK, self._flags() | p.FLAG_STOPPED, datagram.sequence, datagram.send_time, sim_time,
+                   payload, addr)
+        if self.options.once and addr == self.host_addr:
+            self.running = False
+
+    # -- the free-running clock, the watchdog, the injected deaths ---------------------------------------
+    def _advance_to(self, now: float) -> None:
+        tick = self.options.tick
+        due = int((now - self.origin) / tick)
+        n = min(due - self.tick_index, MAX_CATCH_UP_TICKS)
+        plant, u, start, i = self.plant, self.u, self.start_time, self.tick_index
+        for _ in range(max(0, n)):
+            plant.advance(start + i * tick, tick, u)
+            i += 1
+        self.tick_index = i
+        if i >= self.next_publish:
+            self.next_publish = (i // self.publish_every + 1) * self.publish_every
+            self._send(p.STATE, self._flags(), self.last_applied, self.last_command_send_time, plant.time,
+                       self._state_payload(self.clock() - self.last_command_rx), self.host_addr)
+
+    def _watchdog(self, now: float) -> None:
+        if self.state == RUNNING and not self.tripped and now - self.last_command_rx > self.options.watchdog:
+            self.tripped = True
+            self.u = 0.0
+            self.stats["watchdog_trips"] += 1
+            self.log(f"watchdog: no command for {now - self.last_command_rx:.3g} s at rig time "
+                     f"{self.plant.time:.6g} s (last command {self.last_applied}): torque zeroed, fault reported")
+
+    def _fault_due(self, now: float) -> str | None:
+        o = self.options
+        elapsed = None if self.first_config_time is None else now - self.first_config_time
+        count = self.stats["received"]
+        if (o.die_after is not None and elapsed is not None and elapsed >= o.die_after) or \
+                (o.die_after_datagrams is not None and count >= o.die_after_datagrams):
+            return "die"
+        if not self.frozen and ((o.freeze_after is not None and elapsed is not None and elapsed >= o.freeze_after) or
+                                (o.freeze_after_datagrams is not None and count >= o.freeze_after_datagrams)):
+            return "freeze"
+        return None
+
+    def _timeout(self, now: float) -> float:
+        timeout = 0.05
+        if self.outgoing:
+            timeout = min(timeout, self.outgoing[0][0] - now)
+        if self.held is not None:
+            timeout = min(timeout, self.held[2] - now)
+        if self.state == RUNNING and not self.frozen:
+            if self.options.mode == "free":
+                timeout = min(timeout, self.origin + self.next_publish * self.options.tick - now)
+            if not self.tripped:
+                timeout = min(timeout, self.last_command_rx + self.options.watchdog - now + 1e-4)
+        o = self.options
+        if self.first_config_time is not None:
+            for limit in (o.die_after, None if self.frozen else o.freeze_after):
+                if limit is not None:
+                    timeout = min(timeout, self.first_config_time + limit - now)
+        return max(0.0, timeout)
+
+    def serve(self) -> int:
+        """Run until killed (SIGTERM/SIGINT), --once after the first STOP, or --die-after."""
+        if self.sock is None:
+            self.bind()
+        previous = signal.signal(signal.SIGTERM, self._terminate) if _main_thread() else None
+        code = 0
+        try:
+            while self.running:
+                now = self.clock()
+                fault = self._fault_due(now)
+                if fault == "die":
+                    self.log(f"die: exiting now (fault injection) after {self.stats['received']} datagrams"
+                             f"{f' at rig time {self.plant.time:.6g} s' if self.plant is not None else ''}")
+                    code = EXIT_DIED
+                    break
+                if fault == "freeze":
+                    self.frozen = True
+                    self.outgoing.clear()
+                    self.held = None
+                    self.log(f"freeze: no more answers, staying alive (fault injection) after "
+                             f"{self.stats['received']} datagrams")
+                readable, _, _ = select.select([self.sock], [], [], self._timeout(now))
+                now = self.clock()
+                if self.frozen:
+                    if readable:
+                        self._drain(now)
+                    continue
+                if self.state == RUNNING and self.options.mode == "free":
+                    self._advance_to(now)
+                if readable:
+                    self._drain(now)
+                now = self.clock()
+                self._flush(now)
+                self._watchdog(now)
+        except KeyboardInterrupt:
+            code = 130
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            self.log("exit: " + ", ".join(f"{k} {v}" for k, v in self.stats.items()))
+            self.sock.close()
+        return code
+
+    def _drain(self, now: float) -> None:
+        for _ in range(1000):
+            try:
+                data, addr = self.sock.recvfrom(p.MAX_SIZE + 64)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            now = self.clock()
+            self._handle(data, addr, now)
+            if self._fault_due(now) is not None:
+                return
+
+    def _terminate(self, signum: int, frame: Any) -> None:
+        self.running = False
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+# -- command line ---------------------------------------------------------------------------------------
+def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
+    d = EmulatorOptions()
+    parser.add_argument("--host", default=d.host, help=f"address to listen on (default {d.host})")
+    parser.add_argument("--port", type=int, default=d.port, help=f"UDP port (default {d.port}; 0 = any free port, printed)")
+    parser.add_argument("--mode", choices=p.MODES, default=d.mode, help="lockstep (default) or free")
+    parser.add_argument("--tick", type=float, default=d.tick, help=f"internal tick = RK4 sub-step [s] (default {d.tick:g})")
+    parser.add_argument("--publish-period", type=float, default=d.publish_period,
+                        help=f"free: a STATE every this many s, rounded to ticks (default {d.publish_period:g})")
+    parser.add_argument("--watchdog", type=float, default=d.watchdog,
+                        help=f"zero the torque after this long without a command [s] (default {d.watchdog:g})")
+    faults = parser.add_argument_group("fault injection (outgoing STATE datagrams; --drop-in: incoming STEP/COMMAND)")
+    faults.add_argument("--drop", type=float, default=0.0, metavar="P", help="drop each datagram with probability P")
+    faults.add_argument("--drop-in", type=float, default=0.0, metavar="P", help="drop each incoming datagram with probability P")
+    faults.add_argument("--delay", type=float, default=0.0, metavar="S", help="delay datagrams by S seconds")
+    faults.add_argument("--delay-probability", type=float, default=1.0, metavar="P", help="... each with probability P (default 1)")
+    faults.add_argument("--duplicate", type=float, default=0.0, metavar="P", help="send each datagram twice with probability P")
+    faults.add_argument("--reorder", type=float, default=0.0, metavar="P",
+                        help="hold a datagram back and send it after the next one, with probability P")
+    faults.add_argument("--reorder-hold", type=float, default=d.reorder_hold, metavar="S",
+                        help=f"longest hold of a reordered datagram (default {d.reorder_hold:g} s)")
+    faults.add_argument("--freeze-after", type=float, default=None, metavar="S",
+                        help="stop answering (stay alive) S seconds after the first CONFIG")
+    faults.add_argument("--freeze-after-datagrams", type=int, default=None, metavar="N",
+                        help="stop answering after N datagrams received")
+    faults.add_argument("--die-after", type=float, default=None, metavar="S", help="exit S seconds after the first CONFIG")
+    faults.add_argument("--die-after-datagrams", type=int, default=None, metavar="N", help="exit after N datagrams received")
+    faults.add_argument("--seed", type=int, default=0, help="random seed of the fault injection (default 0)")
+    parser.add_argument("--once", action="store_true", help="exit after the first run's STOP")
+
+
+def options_from_args(args: argparse.Namespace) -> EmulatorOptions:
+    names = {f.name for f in fields(EmulatorOptions)}
+    return EmulatorOptions(**{k: v for k, v in vars(args).items() if k in names})
+
+
+def command_rig_emulator(args: argparse.Namespace) -> int:
+    emulator = RigEmulator(options_from_args(args))
+    emulator.bind()
+    return emulator.serve()
+
+
+def add_rig_commands(subparsers: Any) -> None:
+    """Add `rig-emulator` to fascdf's subcommands (cli.parser() calls this)."""
+    parser = subparsers.add_parser("rig-emulator", help="play a rig's real-time simulator for fmus/RigInterface.fmu",
+                                   description=__doc__.split("\n\n")[0])
+    add_emulator_arguments(parser)
+    parser.set_defaults(func=command_rig_emulator)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fascdf.rig_emulator", description=__doc__.split("\n\n")[0])
+    add_emulator_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return command_rig_emulator(args)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
