@@ -38,7 +38,11 @@ def command_build(args: argparse.Namespace) -> int:
         if not args.no_c:
             from fascdf.build_c import build_c_plant
 
-            paths.append(build_c_plant(out))
+            try:
+                paths.append(build_c_plant(out))
+            except RuntimeError as error:
+                raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
+                                "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
     return 0

@@ -11,7 +11,9 @@
  * fmi2Get* functions, fmi2Reset and fmi2FreeInstance are accepted. Status kinds that
  * fmi2Get*Status cannot report return fmi2Discard (as the standard prescribes) and
  * leave the state alone. fmi2DoStep is synchronous: it never returns fmi2Pending, so
- * the StepInProgress, StepFailed and StepCanceled states are never entered.
+ * the StepInProgress and StepCanceled states are never entered. A step that cannot be
+ * computed (non-finite u or state) returns fmi2Discard and enters StepFailed, as the
+ * Python FMU does (see fmi2DoStep).
  *
  * Logging: messages with status fmi2Error or fmi2Fatal always reach the logger; other
  * messages only when debug logging is on for their category (or for "logAll").
@@ -71,6 +73,7 @@ typedef struct {
     int category_on[MC_N_LOG_CATEGORIES];
     instance_state state;
     double start_time;
+    double last_successful_time; /* end of the last completed step */
     /* Variable values, indexed by value reference; only the slot of its type is used. */
     fmi2Real real[MC_N_VARIABLES];
     fmi2Integer integer[MC_N_VARIABLES];
@@ -240,6 +243,7 @@ static int reset_values(instance *c)
         }
     }
     c->start_time = 0.0;
+    c->last_successful_time = 0.0;
     memset(&c->plant, 0, sizeof c->plant);
     update_initialization_outputs(c);
     return status;
@@ -486,6 +490,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
         return FAIL(c, "invalid parameters: %s", problems);
     }
     mc_plant_init(&c->plant, &parameters, c->start_time);
+    c->last_successful_time = c->start_time;
     publish_outputs(c);
     c->state = ST_STEP_COMPLETE;
     return fmi2OK;
@@ -645,6 +650,15 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
 /* Co-Simulation                                                                        */
 /* ------------------------------------------------------------------------------------ */
 
+/*
+ * A step that cannot be computed (non-finite input u, or a state that became non-finite)
+ * ends like in the Python FMU: an error message, status fmi2Discard, and the StepFailed
+ * state, in which fmi2GetRealStatus(fmi2LastSuccessfulTime) gives the start of the failed
+ * step and fmi2GetBooleanStatus(fmi2Terminated) is true.
+ */
+#define DISCARD_STEP(c, ...) \
+    (log_message((c), fmi2Error, __VA_ARGS__), (c)->state = ST_STEP_FAILED, fmi2Discard)
+
 fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
@@ -659,12 +673,17 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
         mc_format_double(currentCommunicationPoint, text[0], sizeof text[0]);
         return FAIL(c, "fmi2DoStep: currentCommunicationPoint must be finite, got %s", text[0]);
     }
-    /* Like the Python FMU, the step starts at the importer's currentCommunicationPoint. */
-    status = mc_plant_advance(&c->plant, currentCommunicationPoint, communicationStepSize, c->real[VR_u]);
-    if (status == MC_ADVANCE_BAD_STEP) {
+    if (!(communicationStepSize > 0.0) || !isfinite(communicationStepSize)) {
         mc_format_double(communicationStepSize, text[0], sizeof text[0]);
         return FAIL(c, "fmi2DoStep: communicationStepSize must be finite and > 0, got %s", text[0]);
     }
+    if (!isfinite(c->real[VR_u])) { /* refused before it reaches the numerics */
+        mc_format_double(currentCommunicationPoint, text[0], sizeof text[0]);
+        mc_format_double(c->real[VR_u], text[1], sizeof text[1]);
+        return DISCARD_STEP(c, "input u is non-finite (%s) at t = %s", text[1], text[0]);
+    }
+    /* Like the Python FMU, the step starts at the importer's currentCommunicationPoint. */
+    status = mc_plant_advance(&c->plant, currentCommunicationPoint, communicationStepSize, c->real[VR_u]);
     if (status == MC_ADVANCE_TOO_MANY_SUBSTEPS) {
         mc_format_double(communicationStepSize, text[0], sizeof text[0]);
         mc_format_double(c->plant.max_substep, text[1], sizeof text[1]);
@@ -675,8 +694,9 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoin
     if (!(isfinite(c->plant.y) && isfinite(c->plant.y_dot))) {
         mc_format_double(currentCommunicationPoint + communicationStepSize, text[0], sizeof text[0]);
         mc_format_double(c->real[VR_u], text[1], sizeof text[1]);
-        return FAIL(c, "state became non-finite at t = %s (u = %s)", text[0], text[1]);
+        return DISCARD_STEP(c, "state became non-finite at t = %s (u = %s)", text[0], text[1]);
     }
+    c->last_successful_time = c->plant.time;
     return fmi2OK;
 }
 
@@ -729,7 +749,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fm
         return fmi2Error;
     }
     if (s == fmi2LastSuccessfulTime) {
-        *value = c->plant.time;
+        *value = c->last_successful_time;
         return fmi2OK;
     }
     return status_not_available(c, "fmi2GetRealStatus", s);
@@ -751,7 +771,8 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
         return fmi2Error;
     }
     if (s == fmi2Terminated) {
-        *value = fmi2False; /* the slave never asks to end the simulation */
+        /* After a failed step the slave cannot go on; otherwise it never asks to stop. */
+        *value = c->state == ST_STEP_FAILED ? fmi2True : fmi2False;
         return fmi2OK;
     }
     return status_not_available(c, "fmi2GetBooleanStatus", s);

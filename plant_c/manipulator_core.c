@@ -135,7 +135,7 @@ int mc_check_parameters(const mc_parameters *p, char *msg, size_t size)
 {
     problem_list list;
     char text[32];
-    char name[16];
+    char name[32];
     mc_d2_shape shape;
     int i, j;
 
@@ -200,16 +200,18 @@ int mc_check_parameters(const mc_parameters *p, char *msg, size_t size)
 /* Matrix exponential                                                                   */
 /* ------------------------------------------------------------------------------------ */
 
-typedef long double ld_matrix[MC_Q_MAX][MC_Q_MAX];
+typedef struct {
+    long double a[MC_Q_MAX][MC_Q_MAX];
+} ld_matrix;
 
-static long double norm1(int n, const ld_matrix X)
+static long double norm1(int n, const ld_matrix *X)
 {
     long double best = 0.0L;
     int i, j;
     for (j = 0; j < n; ++j) {
         long double column = 0.0L;
         for (i = 0; i < n; ++i) {
-            column += fabsl(X[i][j]);
+            column += fabsl(X->a[i][j]);
         }
         if (column > best) {
             best = column;
@@ -218,16 +220,17 @@ static long double norm1(int n, const ld_matrix X)
     return best;
 }
 
-static void multiply(int n, const ld_matrix X, const ld_matrix Y, ld_matrix Z)
+/* Z = X Y (Z must not alias X or Y). */
+static void multiply(int n, const ld_matrix *X, const ld_matrix *Y, ld_matrix *Z)
 {
     int i, j, k;
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
             long double sum = 0.0L;
             for (k = 0; k < n; ++k) {
-                sum += X[i][k] * Y[k][j];
+                sum += X->a[i][k] * Y->a[k][j];
             }
-            Z[i][j] = sum;
+            Z->a[i][j] = sum;
         }
     }
 }
@@ -240,22 +243,27 @@ static void multiply(int n, const ld_matrix X, const ld_matrix Y, ld_matrix Z)
  * Working in long double (64-bit significand on x86-64) leaves about 11 guard bits, so
  * the final rounding to double is almost always the correctly rounded result.
  */
-void mc_expm(int n, const double A[MC_Q_MAX][MC_Q_MAX], double E[MC_Q_MAX][MC_Q_MAX])
+void mc_expm(int n, const mc_matrix *A, mc_matrix *E)
 {
     ld_matrix X, term, next, sum, square;
     long double norm, scale;
     int i, j, k, s = 0;
 
+    memset(&X, 0, sizeof X); /* entries outside the n x n block stay 0 */
+    memset(&term, 0, sizeof term);
+    memset(&next, 0, sizeof next);
+    memset(&sum, 0, sizeof sum);
+    memset(&square, 0, sizeof square);
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            X[i][j] = (long double)A[i][j];
+            X.a[i][j] = (long double)A->a[i][j];
         }
     }
-    norm = norm1(n, X);
+    norm = norm1(n, &X);
     if (!isfinite(norm)) {
         for (i = 0; i < n; ++i) {
             for (j = 0; j < n; ++j) {
-                E[i][j] = NAN;
+                E->a[i][j] = NAN;
             }
         }
         return;
@@ -267,31 +275,31 @@ void mc_expm(int n, const double A[MC_Q_MAX][MC_Q_MAX], double E[MC_Q_MAX][MC_Q_
     scale = ldexpl(1.0L, -s); /* a power of two: the scaling itself is exact */
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            X[i][j] *= scale;
-            term[i][j] = X[i][j];
-            sum[i][j] = X[i][j] + (i == j ? 1.0L : 0.0L);
+            X.a[i][j] *= scale;
+            term.a[i][j] = X.a[i][j];
+            sum.a[i][j] = X.a[i][j] + (i == j ? 1.0L : 0.0L);
         }
     }
     for (k = 2; k <= 60; ++k) {
-        multiply(n, term, X, next);
+        multiply(n, &term, &X, &next);
         for (i = 0; i < n; ++i) {
             for (j = 0; j < n; ++j) {
-                term[i][j] = next[i][j] / (long double)k;
-                sum[i][j] += term[i][j];
+                term.a[i][j] = next.a[i][j] / (long double)k;
+                sum.a[i][j] += term.a[i][j];
             }
         }
         /* The tail after this term is below ||term|| (ratio <= 1/2 / (k + 1)). */
-        if (norm1(n, term) <= LDBL_EPSILON * 0.0625L * norm1(n, sum)) {
+        if (norm1(n, &term) <= LDBL_EPSILON * 0.0625L * norm1(n, &sum)) {
             break;
         }
     }
     for (k = 0; k < s; ++k) {
-        multiply(n, sum, sum, square);
-        memcpy(sum, square, sizeof sum);
+        multiply(n, &sum, &sum, &square);
+        sum = square;
     }
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            E[i][j] = (double)sum[i][j];
+            E->a[i][j] = (double)sum.a[i][j];
         }
     }
 }
@@ -372,7 +380,7 @@ void mc_plant_init(mc_plant *plant, const mc_parameters *p, double start_time)
 /* expm(W dt), S expm(W dt/2), S expm(W dt) for this dt, from the cache or computed. */
 static const mc_propagator *propagator_for(mc_plant *plant, double dt)
 {
-    double A[MC_Q_MAX][MC_Q_MAX], half[MC_Q_MAX][MC_Q_MAX];
+    mc_matrix A, half;
     mc_propagator *entry;
     int i, j, k, q = plant->q;
 
@@ -381,26 +389,28 @@ static const mc_propagator *propagator_for(mc_plant *plant, double dt)
             return &plant->cache[k];
         }
     }
+    memset(&A, 0, sizeof A);
+    memset(&half, 0, sizeof half);
     entry = &plant->cache[plant->cache_next];
     plant->cache_next = (plant->cache_next + 1) % MC_PROPAGATOR_CACHE_SIZE;
 
     for (i = 0; i < q; ++i) {
         for (j = 0; j < q; ++j) {
-            A[i][j] = plant->W[i][j] * dt; /* numpy: self.W * dt */
+            A.a[i][j] = plant->W[i][j] * dt; /* numpy: self.W * dt */
         }
     }
-    mc_expm(q, A, entry->full);
+    mc_expm(q, &A, &entry->full);
     for (i = 0; i < q; ++i) {
         for (j = 0; j < q; ++j) {
-            A[i][j] = plant->W[i][j] * (0.5 * dt); /* numpy: self.W * (0.5 * dt) */
+            A.a[i][j] = plant->W[i][j] * (0.5 * dt); /* numpy: self.W * (0.5 * dt) */
         }
     }
-    mc_expm(q, A, half);
+    mc_expm(q, &A, &half);
     for (j = 0; j < q; ++j) { /* row vector S times the matrix */
         double s_half = 0.0, s_full = 0.0;
         for (i = 0; i < q; ++i) {
-            s_half += plant->S[i] * half[i][j];
-            s_full += plant->S[i] * entry->full[i][j];
+            s_half += plant->S[i] * half.a[i][j];
+            s_full += plant->S[i] * entry->full.a[i][j];
         }
         entry->s_half[j] = s_half;
         entry->s_full[j] = s_full;
@@ -422,7 +432,8 @@ static const double MC_MAX_SUBSTEPS = 1e15;
 mc_advance_status mc_plant_advance(mc_plant *plant, double current_time, double step, double u)
 {
     const mc_propagator *prop;
-    double ratio, dt, y, v, d_start, mu[MC_Q_MAX], next_mu[MC_Q_MAX];
+    double ratio, dt, y, v, d_start;
+    double mu[MC_Q_MAX] = { 0.0 }, next_mu[MC_Q_MAX] = { 0.0 };
     long long n, j;
     int i, q = plant->q;
 
@@ -467,7 +478,7 @@ mc_advance_status mc_plant_advance(mc_plant *plant, double current_time, double 
         y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y);
         v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
         for (i = 0; i < q; ++i) { /* mu <- expm(W dt) mu */
-            next_mu[i] = dot(q, prop->full[i], mu);
+            next_mu[i] = dot(q, prop->full.a[i], mu);
         }
         for (i = 0; i < q; ++i) {
             mu[i] = next_mu[i];

@@ -43,11 +43,17 @@ typedef struct {
     double max_substep;
 } mc_parameters;
 
+/* A q x q matrix (q <= MC_Q_MAX) in the leading block; a struct so that it can be passed
+   as const without the pre-C23 qualifier trouble of 2-D array parameters. */
+typedef struct {
+    double a[MC_Q_MAX][MC_Q_MAX];
+} mc_matrix;
+
 /* expm(W dt) and the rows S expm(W dt/2), S expm(W dt), for one sub-step length. */
 typedef struct {
     int valid;
     double dt;
-    double full[MC_Q_MAX][MC_Q_MAX];
+    mc_matrix full;
     double s_half[MC_Q_MAX];
     double s_full[MC_Q_MAX];
 } mc_propagator;
@@ -96,7 +102,7 @@ int mc_parse_d2_shape(const char *name, mc_d2_shape *shape);
  * (nearly always correctly rounded) double precision: scaling and squaring with a Taylor
  * series, evaluated in long double. Non-finite input gives NaN entries.
  */
-void mc_expm(int n, const double A[MC_Q_MAX][MC_Q_MAX], double E[MC_Q_MAX][MC_Q_MAX]);
+void mc_expm(int n, const mc_matrix *A, mc_matrix *E);
 
 /* Shortest "%.*g" text of x that reads back as x ("0.03", "-1", "nan", "inf"). */
 void mc_format_double(double x, char *buffer, size_t size);

@@ -58,6 +58,13 @@ const mc_variable MC_VARIABLES[MC_N_VARIABLES] = {
     REAL_PARAMETER(VR_max_substep, "max_substep", 1e-4, "s", "Largest internal RK4 sub-step"),
 };
 
+const mc_dependencies MC_INITIAL_DEPENDENCIES[MC_N_OUTPUTS] = {
+    { VR_y, 1, { VR_y0 } },
+    { VR_y_dot, 1, { VR_y_dot0 } },
+    { VR_d1, 9, { VR_q, VR_S_1, VR_S_2, VR_S_3, VR_S_4, VR_mu0_1, VR_mu0_2, VR_mu0_3, VR_mu0_4 } }, /* S mu0 */
+    { VR_d2, 3, { VR_d2_shape, VR_d2_amplitude, VR_d2_frequency } }, /* d2(start time) */
+};
+
 /* Base-unit exponents (kg, m, s, rad), as fascdf_common/fmi_slave.py defines them. */
 const mc_unit MC_UNITS[MC_N_UNITS] = {
     { "Hz", 0, 0, -1, 0 },

@@ -61,6 +61,21 @@ typedef struct {
 
 extern const mc_variable MC_VARIABLES[MC_N_VARIABLES];
 
+/*
+ * ModelStructure. No output depends directly on the input u (u enters y'' only), so the
+ * <Outputs> dependency lists are empty. <InitialUnknowns>: the parameters each output
+ * depends on when initialisation ends (as the Python FMU declares them).
+ */
+#define MC_N_OUTPUTS 4
+#define MC_MAX_DEPENDENCIES 9
+typedef struct {
+    int unknown;                       /* value reference of the output */
+    int count;
+    int known[MC_MAX_DEPENDENCIES];    /* value references, ascending */
+} mc_dependencies;
+
+extern const mc_dependencies MC_INITIAL_DEPENDENCIES[MC_N_OUTPUTS];
+
 /* A UnitDefinition: exponents of the SI base units it is made of. */
 typedef struct {
     const char *name;

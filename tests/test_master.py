@@ -111,6 +111,21 @@ def test_design_parameters_and_residual_errors(fmu_dir: Path, tmp_path: Path) ->
     assert tails[8.0, 12.0][2] > 10.0 * tails[2.0, 12.0][2]         # d2 leaks into d1_hat
 
 
+@pytest.mark.parametrize("stop", [2.0, pytest.param(30.0, marks=pytest.mark.slow)])
+def test_c_plant_gives_the_python_plants_indexes(fmu_dir: Path, tmp_path: Path, stop: float) -> None:
+    """The compiled plant (same numerics in C) swapped in: indexes within 1e-6 relative
+    (measured over 30 s: within 2e-16)."""
+    from fascdf.build_c import build_c_plant
+
+    c_plant = build_c_plant(tmp_path / "c")
+    path = scenario_copy("paper_sim_d2", fmu_dir, tmp_path)
+    python = assemble(load_scenario(path), {}, stop)
+    compiled = assemble(load_scenario(path), {}, stop, swaps={"plant": c_plant})
+    ours, theirs = compute_indexes(python, run_system(python)), compute_indexes(compiled, run_system(compiled))
+    for key in INDEX_KEYS:
+        assert theirs[key] == pytest.approx(ours[key], rel=1e-6), key
+
+
 @pytest.mark.slow
 def test_coarse_step_stays_accurate(fmu_dir: Path, tmp_path: Path) -> None:
     """The exact discretisation in the blocks: over the paper's 30 s, a 1e-3 s step gives the

@@ -78,11 +78,6 @@ static void base_unit_exponent(const char *name, int exponent)
     }
 }
 
-static int is_unknown(const mc_variable *v, int initial)
-{
-    return v->causality == MC_OUTPUT || (initial && v->causality == MC_CALCULATED_PARAMETER);
-}
-
 int main(int argc, char **argv)
 {
     int k, vr;
@@ -174,20 +169,28 @@ int main(int argc, char **argv)
     }
     printf("\t</ModelVariables>\n");
 
-    /*
-     * No output depends directly on the input u at the same instant (u enters y'' only),
-     * so every dependency list is empty, in step mode and at initialisation alike.
-     */
-    printf("\t<ModelStructure>\n");
-    for (k = 0; k < 2; ++k) {
-        printf("\t\t<%s>\n", k == 0 ? "Outputs" : "InitialUnknowns");
-        for (vr = 0; vr < MC_N_VARIABLES; ++vr) {
-            if (is_unknown(&MC_VARIABLES[vr], k == 1)) {
-                printf("\t\t\t<Unknown index=\"%d\" dependencies=\"\"/>\n", vr + 1);
-            }
+    /* ModelStructure: see MC_INITIAL_DEPENDENCIES in model_variables.h. */
+    printf("\t<ModelStructure>\n\t\t<Outputs>\n");
+    for (vr = 0; vr < MC_N_VARIABLES; ++vr) {
+        if (MC_VARIABLES[vr].causality == MC_OUTPUT) {
+            printf("\t\t\t<Unknown index=\"%d\" dependencies=\"\"/>\n", vr + 1);
         }
-        printf("\t\t</%s>\n", k == 0 ? "Outputs" : "InitialUnknowns");
     }
+    printf("\t\t</Outputs>\n\t\t<InitialUnknowns>\n");
+    for (k = 0; k < MC_N_OUTPUTS; ++k) {
+        const mc_dependencies *d = &MC_INITIAL_DEPENDENCIES[k];
+        int j;
+        printf("\t\t\t<Unknown index=\"%d\" dependencies=\"", d->unknown + 1);
+        for (j = 0; j < d->count; ++j) {
+            if (j > 0 && d->known[j] <= d->known[j - 1]) {
+                fprintf(stderr, "MC_INITIAL_DEPENDENCIES of %s: not ascending\n", MC_VARIABLES[d->unknown].name);
+                return 1;
+            }
+            printf("%s%d", j > 0 ? " " : "", d->known[j] + 1);
+        }
+        printf("\"/>\n");
+    }
+    printf("\t\t</InitialUnknowns>\n");
     printf("\t</ModelStructure>\n");
     printf("</fmiModelDescription>\n");
     return ferror(stdout) ? 1 : 0;
