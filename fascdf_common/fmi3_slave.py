@@ -41,7 +41,8 @@ from pythonfmu3 import DefaultExperiment, Fmi3Slave, Fmi3StepResult
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variability
 from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariable, String
 
-from fascdf_common.fmi_slave import _BASE_UNITS, BlockSlave, ParameterError, VariableSpec
+from fascdf_common.fmi_slave import (
+    _BASE_UNITS, BlockSlave, ParameterError, VariableSpec, check_dependency_tables, expand_dependencies)
 
 __all__ = ["ArraySpec", "BlockSlave3", "ParameterError", "VariableSpec", "block_variables", "group_arrays"]
 
@@ -386,22 +387,8 @@ class BlockSlave3(Fmi3Slave):
         inputs = [n for n in names if self.specs[n].causality == "input"]
         knowns = [n for n in names if self.specs[n].causality in ("input", "parameter")]
 
-        def expand(deps: Iterable[str], allowed: list[str], owner: str) -> list[str]:
-            out: list[str] = []
-            for pattern in deps:  # the FMI 2 glue's patterns: only * is special
-                regex = re.compile(re.escape(pattern).replace(r"\*", ".*") + "$")
-                matched = [n for n in allowed if regex.match(n)]
-                if not matched:
-                    raise ValueError(f"{owner} depends on {pattern!r}, which matches no allowed variable")
-                out.extend(m for m in matched if m not in out)
-            return out
-
-        for output in self.output_dependencies:
-            if self.specs.get(output) is None or self.specs[output].causality != "output":
-                raise ValueError(f"output_dependencies names {output}, which is not an output")
-        for unknown in self.initial_dependencies:
-            if self.specs.get(unknown) is None or self.specs[unknown].causality not in ("output", "calculatedParameter"):
-                raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
+        expand = expand_dependencies  # the FMI 2 glue's patterns: only * is special
+        check_dependency_tables(self.specs, self.output_dependencies, self.initial_dependencies)
 
         def dependency_list(deps: Iterable[str]) -> dict[str, str]:
             return {"dependencies": " ".join(str(vr) for vr in sorted({vr_of[d] for d in deps}))}

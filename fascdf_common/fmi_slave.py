@@ -78,6 +78,29 @@ _BASE_UNITS: dict[str, dict[str, int | float]] = {
 }
 
 
+def expand_dependencies(deps: Iterable[str], allowed: list[str], owner: str) -> list[str]:
+    """Names in `allowed` matched by the patterns in deps (only * is special: W[*])."""
+    out: list[str] = []
+    for pattern in deps:
+        regex = re.compile(re.escape(pattern).replace(r"\*", ".*") + "$")
+        matched = [n for n in allowed if regex.match(n)]
+        if not matched:
+            raise ValueError(f"{owner} depends on {pattern!r}, which matches no allowed variable")
+        out.extend(m for m in matched if m not in out)
+    return out
+
+
+def check_dependency_tables(specs: Mapping[str, VariableSpec], output_dependencies: Mapping[str, Any],
+                            initial_dependencies: Mapping[str, Any]) -> None:
+    """A block's dependency tables name only its outputs (and calculated parameters)."""
+    for output in output_dependencies:
+        if specs.get(output) is None or specs[output].causality != "output":
+            raise ValueError(f"output_dependencies names {output}, which is not an output")
+    for unknown in initial_dependencies:
+        if specs.get(unknown) is None or specs[unknown].causality not in ("output", "calculatedParameter"):
+            raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
+
+
 class BlockSlave(Fmi2Slave):
     """Base of the fascdf FMU classes: declarative variables, true model structure."""
 
@@ -252,22 +275,8 @@ class BlockSlave(Fmi2Slave):
         inputs = [n for n in names if self.specs[n].causality == "input"]
         knowns = [n for n in names if self.specs[n].causality in ("input", "parameter")]
 
-        def expand(deps: Iterable[str], allowed: list[str], owner: str) -> list[str]:
-            out: list[str] = []
-            for pattern in deps:
-                regex = re.compile(re.escape(pattern).replace(r"\*", ".*") + "$")  # only * is special
-                matched = [n for n in allowed if regex.match(n)]
-                if not matched:
-                    raise ValueError(f"{owner} depends on {pattern!r}, which matches no allowed variable")
-                out.extend(m for m in matched if m not in out)
-            return out
-
-        for output in self.output_dependencies:
-            if self.specs.get(output) is None or self.specs[output].causality != "output":
-                raise ValueError(f"output_dependencies names {output}, which is not an output")
-        for unknown in self.initial_dependencies:
-            if self.specs.get(unknown) is None or self.specs[unknown].causality not in ("output", "calculatedParameter"):
-                raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
+        expand = expand_dependencies
+        check_dependency_tables(self.specs, self.output_dependencies, self.initial_dependencies)
 
         def dependency_list(deps: Iterable[str]) -> dict[str, str]:
             return {"dependencies": " ".join(str(index[d]) for d in sorted(deps, key=index.get))}
