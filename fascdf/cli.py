@@ -184,6 +184,9 @@ def parser() -> argparse.ArgumentParser:
     compare.add_argument("dir_a")
     compare.add_argument("dir_b")
     compare.set_defaults(func=command_compare)
+    from fascdf.sweep import add_sweep_commands  # cheap: dask loads when a sweep runs
+
+    add_sweep_commands(sub)
     return top
 
 

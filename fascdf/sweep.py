@@ -295,7 +295,8 @@ def prepare(spec: SweepSpec) -> Prepared:
     if spec.n_random < 0:
         raise UserError("--random", str(spec.n_random), "must be >= 1")
     if spec.n_random and not spec.dists:
-        raise UserError("--random", str(spec.n_random), "no --dist given", 'add e.g. --dist "plant.mu0[1]=normal(1,0.2)"')
+        raise UserError("--random", str(spec.n_random), "no --dist given",
+                        'add e.g. --dist "plant.mu0[1]=normal(1,0.2)"')
     if spec.dists and not spec.n_random:
         raise UserError("--dist", spec.dists[0].text, "needs --random N (the number of samples)")
     if not spec.grid and not spec.n_random:
@@ -326,7 +327,8 @@ def prepare(spec: SweepSpec) -> Prepared:
             raise UserError(option, text, f"{component} has no variable {variable!r}",
                             "see `fascdf explain` or the FMU's modelDescription.xml")
         if var.causality not in SETTABLE:
-            raise UserError(option, text, f"{name} is an {var.causality}, it cannot be set", "sweep parameters or inputs")
+            raise UserError(option, text, f"{name} is an {var.causality}, it cannot be set",
+                            "sweep parameters or inputs")
         if numeric and var.type != "Real":
             raise UserError(option, text, f"{name} is {var.type}; normal/uniform/lognormal need a Real variable",
                             "use choice(a,b,c) for other types")
@@ -341,6 +343,9 @@ def prepare(spec: SweepSpec) -> Prepared:
             raise UserError(interface.path, "", "the FMU changed while the sweep was being prepared", "try again")
         blobs[interface.sha256] = data
     index_keys = list(system.scenario.indexes)
+    for key in index_keys:
+        if key in ("run_id", *MIDDLE_COLUMNS, *END_COLUMNS):
+            raise UserError(path, f"indexes.{key}", f"{key!r} is a column of the sweep table", "rename the index")
     columns = ["run_id", *spec.swept, *MIDDLE_COLUMNS, *index_keys, *END_COLUMNS]
     sidecar_spec = {
         "scenario": system.scenario.name,
@@ -380,10 +385,24 @@ _VERIFIED: set[str] = set()       # cache files whose hash this process has chec
 _PURGE_NAMES: dict[str, tuple[str, ...]] = {}
 
 
+_CACHE_DIR: list[Path] = []
+
+
 def cache_dir() -> Path:
-    uid = os.getuid() if hasattr(os, "getuid") else "user"
-    folder = Path(os.environ.get("FASCDF_FMU_CACHE") or Path(tempfile.gettempdir()) / f"fascdf-fmu-cache-{uid}")
-    folder.mkdir(parents=True, exist_ok=True)
+    """The per-user FMU cache: $FASCDF_FMU_CACHE, else <tmp>/fascdf-fmu-cache-<uid> (private, ours)."""
+    configured = os.environ.get("FASCDF_FMU_CACHE")
+    if configured:
+        folder = Path(configured)
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
+    if _CACHE_DIR:
+        return _CACHE_DIR[0]
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    folder = Path(tempfile.gettempdir()) / f"fascdf-fmu-cache-{uid if uid is not None else 'user'}"
+    folder.mkdir(mode=0o700, exist_ok=True)
+    if uid is not None and (folder.is_symlink() or folder.stat().st_uid != uid):
+        folder = Path(tempfile.mkdtemp(prefix="fascdf-fmu-cache-"))   # someone else's: use a fresh one
+    _CACHE_DIR.append(folder)
     return folder
 
 
@@ -752,9 +771,10 @@ class SweepSummary:
     skipped: int          # already in the table (--resume)
     ok: int
     failed: int
-    interrupted: bool
+    interrupted: bool     # Ctrl-C
     wall_time: float
     workers: list[str]
+    lost: int = 0         # cancelled by the cluster: not in the table, --resume runs them
 
 
 LOCAL_CONFIG = {
@@ -808,6 +828,27 @@ def _connect(scheduler: str | None, workers: int | None, quiet: bool):
         cluster.close()
 
 
+def _worker_versions(client: Any, scheduler: str | None) -> dict[str, dict[str, str | None]]:
+    """Package versions on every worker; a worker that cannot import fascdf is bad input."""
+    try:
+        return client.run(package_versions)
+    except Exception as error:
+        raise UserError("--scheduler" if scheduler else "local cluster", scheduler or "",
+                        f"a worker cannot run fascdf ({type(error).__name__}: {error})",
+                        "install the same fascdf (and fmpy, numpy, scipy) on every worker") from None
+
+
+def _version_warnings(versions: dict[str, dict[str, str | None]]) -> list[str]:
+    mine = package_versions()
+    warnings = []
+    for address, theirs in sorted(versions.items()):
+        differ = [k for k in ("fascdf", "fmpy", "numpy", "scipy", "distributed") if theirs.get(k) != mine.get(k)]
+        if differ:
+            warnings.append(f"worker {address} has other versions than this client: "
+                            + ", ".join(f"{k} {theirs.get(k)} (here {mine.get(k)})" for k in differ))
+    return warnings
+
+
 def _cluster_warnings(client: Any) -> list[str]:
     warnings = []
     try:
@@ -822,11 +863,15 @@ def _cluster_warnings(client: Any) -> list[str]:
     try:
         allowed, saturation = client.run_on_scheduler(
             lambda dask_scheduler: (dask_scheduler.allowed_failures, dask_scheduler.WORKER_SATURATION))
-        if allowed > 1 or saturation != 1.0:
-            warnings.append(f"the scheduler has allowed-failures={allowed}, worker-saturation={saturation}: a run "
-                            "that kills its worker is retried on other workers before it becomes an error row; "
-                            "start it with DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0 "
-                            "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0 (docs/sweeps.md)")
+        fix = ("start it with DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES=0 "
+               "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0 (docs/sweeps.md)")
+        if allowed > 0:
+            warnings.append(f"the scheduler has allowed-failures={allowed}: a run that kills its worker is tried "
+                            f"on up to {allowed} more worker(s) (killing them too) before it becomes an error row; "
+                            + fix)
+        if saturation != 1.0:
+            warnings.append(f"the scheduler has worker-saturation={saturation}: when a run kills its worker, a run "
+                            "queued on the same worker can be blamed too; " + fix)
     except Exception:
         pass
     return warnings
@@ -900,6 +945,13 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
     out.mkdir(parents=True, exist_ok=True)
     done, kept = _load_previous(out, prepared, retry_failed) if resume else ({}, [])
     pending = [run for run in prepared.runs if run.run_id not in done]
+    if not quiet:
+        where = f"the cluster at {scheduler}" if scheduler else \
+            f"{workers or os.cpu_count() or 1} local worker process(es)"
+        already = f" ({len(done)} already in the table)" if done else ""
+        print(f"sweep of {prepared.sidecar_spec['scenario']}: {len(prepared.runs)} runs{already}, "
+              f"{prepared.stop_time - prepared.sidecar_spec['start_time']:g} s of {prepared.step:g} s steps each, "
+              f"on {where}, into {out}", file=sys.stderr, flush=True)
     sidecar = {
         "format": SIDECAR_FORMAT,
         "spec": prepared.sidecar_spec,
@@ -911,32 +963,39 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
         "counts": None,
         "cluster": None,
     }
-    writer = TableWriter(out / TABLE, prepared.columns, keep=kept if resume else None)
-    failed_before = sum(1 for s in done.values() if s != "ok")
-    progress = _Progress(len(prepared.runs), len(done), failed_before, quiet)
-    ok = failed = 0
+    ok = failed = lost = 0
     interrupted = False
     t0 = clock.perf_counter()
     worker_list: list[str] = []
+    writer = progress = None
     try:
-        write_sidecar(out / SIDECAR, sidecar)
-        if pending:
-            with _connect(scheduler, workers, quiet) as (client, cluster):
+        with contextlib.ExitStack() as stack:
+            client = cluster = None
+            if pending:   # connect and check the workers before any file is written
+                client, cluster = stack.enter_context(_connect(scheduler, workers, quiet))
                 info = client.scheduler_info(n_workers=-1)
                 worker_list = sorted(info["workers"])
+                versions = _worker_versions(client, scheduler)
                 sidecar["cluster"] = {"scheduler": scheduler or "local", "address": info.get("address"),
-                                      "workers": worker_list}
-                write_sidecar(out / SIDECAR, sidecar)
-                if scheduler and not quiet:
-                    for warning in _cluster_warnings(client):
+                                      "workers": worker_list, "worker_versions": versions}
+                if not quiet:
+                    for warning in _version_warnings(versions) + (_cluster_warnings(client) if scheduler else []):
                         print(f"warning: {warning}", file=sys.stderr)
-                ok, failed, interrupted = _execute(client, prepared, pending, writer, progress, purge,
-                                                   local=cluster is not None)
+            writer = TableWriter(out / TABLE, prepared.columns, keep=kept if resume else None)
+            write_sidecar(out / SIDECAR, sidecar)
+            progress = _Progress(len(prepared.runs), len(done), sum(1 for v in done.values() if v != "ok"), quiet)
+            if pending:
+                ok, failed, lost, interrupted = _execute(client, prepared, pending, writer, progress, purge,
+                                                         local=cluster is not None)
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        writer.close()
-        progress.close()
+        if writer is not None:
+            writer.close()
+        if progress is not None:
+            progress.close()
+    if writer is None:   # interrupted while the cluster started: nothing was written
+        return SweepSummary(out, len(prepared.runs), len(done), 0, 0, True, clock.perf_counter() - t0, [], 0)
     wall = clock.perf_counter() - t0
     _, rows = read_table(out / TABLE)
     status_at = prepared.columns.index("status")
@@ -944,19 +1003,22 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
               "ok": sum(1 for r in rows if r[status_at] == "ok"),
               "error": sum(1 for r in rows if r[status_at] != "ok")}
     sidecar.update(finished=clock.strftime("%Y-%m-%dT%H:%M:%S%z"), counts=counts,
-                   state="interrupted" if interrupted else "complete")
+                   state="interrupted" if interrupted else "incomplete" if lost else "complete")
     write_sidecar(out / SIDECAR, sidecar)
-    if not interrupted:
+    if not interrupted and not lost:
         write_parquet(out / TABLE, out / PARQUET)
-    return SweepSummary(out, len(prepared.runs), len(done), ok, failed, interrupted, wall, worker_list)
+    return SweepSummary(out, len(prepared.runs), len(done), ok, failed, interrupted, wall, worker_list, lost)
 
 
 def _execute(client: Any, prepared: Prepared, pending: list[Run], writer: TableWriter,
-             progress: _Progress, purge: bool = True, local: bool = False) -> tuple[int, int, bool]:
+             progress: _Progress, purge: bool = True, local: bool = False) -> tuple[int, int, int, bool]:
+    from concurrent.futures import CancelledError
+
     from distributed import KilledWorker, as_completed
 
     plugin_name = f"fascdf-fmus-{uuid.uuid4().hex[:12]}"
-    client.register_plugin(__getattr__("FmuCachePlugin")(prepared.fmu_bytes, ignore_sigint=local), name=plugin_name)
+    plugin = __getattr__("FmuCachePlugin")(prepared.fmu_bytes, ignore_sigint=local)
+    client.register_plugin(plugin, name=plugin_name)
     token = uuid.uuid4().hex[:8]
     common = {"scenario": prepared.scenario, "fmus": prepared.fmu_hashes, "overrides": dict(prepared.spec.overrides),
               "stop_time": prepared.spec.stop_time, "step": prepared.spec.step, "plugin": plugin_name,
@@ -968,12 +1030,17 @@ def _execute(client: Any, prepared: Prepared, pending: list[Run], writer: TableW
         task = {**common, "run_id": run.run_id, "values": run.values, "seed": run.seed}
         futures.append(client.submit(run_task, task, key=key, pure=False, retries=0))
         runs[key] = run
-    ok = failed = 0
+    ok = failed = lost = 0
     try:
         for future in as_completed(futures):
             run = runs.pop(future.key)
             try:
+                if future.status == "cancelled":
+                    raise CancelledError
                 result = future.result()
+            except CancelledError:   # not a failure of the run (a lost scheduler, a shutdown):
+                lost += 1            # no row, so --resume runs it again
+                continue
             except KilledWorker as error:
                 address = ""
                 try:
@@ -993,13 +1060,16 @@ def _execute(client: Any, prepared: Prepared, pending: list[Run], writer: TableW
             progress.update(good)
     except KeyboardInterrupt:
         client.cancel(futures)
-        return ok, failed, True
+        return ok, failed, lost, True
     finally:
         try:
             client.unregister_worker_plugin(plugin_name)
         except Exception:
             pass
-    return ok, failed, False
+    if lost:
+        print(f"warning: {lost} run(s) were cancelled by the cluster and are not in the table; "
+              "run the same command with --resume to run them", file=sys.stderr)
+    return ok, failed, lost, False
 
 
 # --------------------------------------------------------------------------------------
@@ -1019,14 +1089,16 @@ def command_sweep(args: argparse.Namespace) -> int:
     if args.random is not None and args.random < 1:
         raise UserError("--random", str(args.random), "must be >= 1")
     out = Path(args.out) if args.out else Path("results") / f"{Path(args.scenario).stem}_sweep"
-    if not args.quiet:
-        print(f"sweep of {args.scenario} into {out}", file=sys.stderr, flush=True)
     summary = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                         retry_failed=args.retry_failed, quiet=args.quiet)
     if summary.interrupted:
         print(f"interrupted: {summary.skipped + summary.ok + summary.failed} of {summary.total} runs are in "
               f"{out / TABLE}; run the same command with --resume to continue", file=sys.stderr)
         return 130
+    if summary.lost:
+        print(f"incomplete: {summary.lost} of {summary.total} runs are missing from {out / TABLE}; "
+              "run the same command with --resume to run them", file=sys.stderr)
+        return 1
     if not args.quiet:
         skipped = f", {summary.skipped} already done" if summary.skipped else ""
         print(f"{summary.total} runs{skipped}: {summary.ok} ok, {summary.failed} failed in this session, "
@@ -1056,7 +1128,8 @@ def add_sweep_commands(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, metavar="S", help="root seed of the Monte-Carlo samples")
     p.add_argument("--dist", action="append", metavar='"COMPONENT.VARIABLE=normal(mu,sigma)"',
                    help="normal(mu,sigma), uniform(lo,hi), lognormal(mu,sigma), choice(a,b,c)")
-    p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE", help="override a parameter in every run")
+    p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                   help="override a parameter in every run")
     p.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
     p.add_argument("--stop-time", type=float, default=None)
     p.add_argument("--step", type=float, default=None)
