@@ -43,6 +43,7 @@ BLOCKS: tuple[BlockSource, ...] = (
     BlockSource("Manipulator", "plant_fmu", "manipulator_slave.py"),
     BlockSource("CdfObserver", "observer_fmu", "cdf_observer_slave.py"),
     BlockSource("FasController", "controller_fmu", "fas_controller_slave.py"),
+    BlockSource("RigInterface", "rig_fmu", "rig_interface_slave.py"),
 )
 
 

@@ -50,7 +50,8 @@ class Block3Source:
 
 
 BLOCKS3: tuple[Block3Source, ...] = tuple(
-    Block3Source(block, Path(block.script).stem + "3.py") for block in FMI2_BLOCKS)
+    Block3Source(block, Path(block.script).stem + "3.py") for block in FMI2_BLOCKS
+    if (block.package_dir / (Path(block.script).stem + "3.py")).is_file())  # the rig interface is FMI 2 only
 
 #: pythonfmu3 builder options (its defaults would write canHandleVariableCommunicationStepSize="false").
 BUILD_OPTIONS = {

@@ -187,6 +187,9 @@ def parser() -> argparse.ArgumentParser:
     from fascdf.sweep import add_sweep_commands  # cheap: dask loads when a sweep runs
 
     add_sweep_commands(sub)
+    from fascdf.rig_emulator import add_rig_commands
+
+    add_rig_commands(sub)
     return top
 
 

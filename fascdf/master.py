@@ -152,6 +152,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     wall = clock.perf_counter() - t_wall
     signals = {name: samples[:rows, i] for i, name in enumerate(system.recorded)}
     result = RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings))
+    for name, instance in instances.items():  # what the FMUs warned about (e.g. a degraded rig link)
+        result.warnings += [f"{name}: {m[len('[Warning] '):]}" for m in instance.messages if m.startswith("[Warning] ")]
     if realtime:
         result.realtime = pacer.statistics(realtime, steps_done) if pacer is not None else None
     return result

@@ -121,7 +121,8 @@ def build_plant(values: dict[str, Any], tick: float):
     return ManipulatorPlant(params, values["y0"], values["y_dot0"], W, S, mu0, d2, tick, values["start_time"])
 
 
-def _default_config() -> dict[str, Any]:
+def default_config() -> dict[str, Any]:
+    """The CONFIG values of the paper's plant (Section 5, the Manipulator FMU's defaults)."""
     values: dict[str, Any] = {"a": 0.03, "sigma": 0.12, "M": 0.1, "g": 9.8, "l": 0.15, "y0": 0.5, "y_dot0": -0.2,
                               "q": 2, "d2_shape": "triangle", "d2_amplitude": 2.0, "d2_frequency": 2.0,
                               "start_time": 0.0}
@@ -131,7 +132,7 @@ def _default_config() -> dict[str, Any]:
     return values
 
 
-_DEFAULT_CONFIG = _default_config()
+DEFAULT_CONFIG = default_config()
 
 
 class RigEmulator:
@@ -179,7 +180,7 @@ class RigEmulator:
 
     def warm_up(self) -> None:
         """Import and exercise the plant core once, so the first CONFIG and STEP answer at once."""
-        plant = build_plant({**p.config_values(p.config_payload(_DEFAULT_CONFIG))}, self.options.tick)
+        plant = build_plant(p.config_values(p.config_payload(DEFAULT_CONFIG)), self.options.tick)
         plant.advance(0.0, self.options.tick, 0.0)
 
     def bind(self) -> int:
@@ -339,9 +340,10 @@ class RigEmulator:
         return False
 
     def _step(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
-        if self.options.mode != "lockstep" or self._not_running(datagram, addr):
-            if self.options.mode != "lockstep":
-                self._reply_rejected(datagram, addr, p.STATE)
+        if self.options.mode != "lockstep":
+            self._reply_rejected(datagram, addr, p.STATE)
+            return
+        if self._not_running(datagram, addr):
             return
         if datagram.sequence == self.last_applied and self.cached is not None:
             self.stats["repeated_commands"] += 1          # the host missed our reply: send it again

@@ -206,9 +206,14 @@ class BlockSlave(Fmi2Slave):
 
     def inputs_finite(self, time: float) -> bool:
         """Check the inputs before a step; a non-finite one is logged and the step refused."""
-        for name, spec in self.specs.items():
-            if spec.causality == "input" and spec.kind is float and not math.isfinite(self.values[name]):
-                self.fail(f"input {name} is non-finite ({self.values[name]}) at t = {time}")
+        names = self.__dict__.get("_float_inputs")
+        if names is None:
+            names = self._float_inputs = [n for n, s in self.specs.items()
+                                          if s.causality == "input" and s.kind is float]
+        values = self.values
+        for name in names:
+            if not math.isfinite(values[name]):
+                self.fail(f"input {name} is non-finite ({values[name]}) at t = {time}")
                 return False
         return True
 

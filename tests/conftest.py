@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 #: FMU file stem (= modelName = modelIdentifier) of each block.
-FMU_NAMES = ("Manipulator", "CdfObserver", "FasController")
+FMU_NAMES = ("Manipulator", "CdfObserver", "FasController", "RigInterface")
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,242 @@
+"""FMI 2 Co-Simulation slave `RigInterface`: the Manipulator's interface, served by a rig.
+
+Same input (u) and outputs (y, y_dot, d1, d2) and the same plant parameters as
+`Manipulator`, so a scenario swaps it in for the plant. The values come from a rig's
+real-time simulator over UDP (rig_fmu.protocol, rig_fmu.link): the plant parameters go
+to the rig in a CONFIG datagram at fmi2ExitInitializationMode; every fmi2DoStep sends
+the torque and takes the rig's state (lockstep: waits for the rig to advance exactly
+the step; free: the newest state the rig sent). Link counters are outputs too.
+
+Failures never raise out of a callback (pythonfmu would turn that into fmi2Fatal): a
+silent or faulty rig makes fmi2DoStep log an Error naming the rig, the last sequence
+number and the time, send STOP, and return fmi2Discard. A rig that does not answer the
+configuration makes the first fmi2DoStep fail that way. fmi2Terminate sends STOP, so the
+rig zeroes its torque; so do a failed step, a non-finite u, and, as a last resort, the
+slave being freed without fmi2Terminate or the process exiting (weakref.finalize).
+"""
+from __future__ import annotations
+
+import math
+import weakref
+from typing import Any
+
+from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
+from fascdf_common.manipulator_interface import (
+    Q_MAX, disturbance_model_parameters, physical_parameters, read_disturbance_order, read_physical_parameters)
+from pythonfmu.enums import Fmi2Status
+from rig_fmu import protocol
+from rig_fmu.link import RigError, RigLink
+
+#: Link counters published as Real outputs (so the master records them), name -> description.
+COUNTER_OUTPUTS = (
+    ("last_sequence", "Sequence number of the newest rig datagram accepted"),
+    ("rig_time", "The rig's simulated time of the state held in the outputs"),
+    ("round_trip_time", "Round trip of the newest accepted state (command sent to state received, minus the rig's dwell)"),
+    ("rig_status", "Flags of the newest accepted state (2 watchdog, 4 stopped; see rig_fmu/README.md)"),
+    ("datagrams_rejected", "Datagrams rejected: wrong magic, version, kind or size"),
+    ("datagrams_lost", "Rig sequence numbers that never arrived"),
+    ("datagrams_late", "Datagrams too old to use (lockstep: answer an earlier step; free: round trip > reply_timeout)"),
+    ("datagrams_duplicated", "Datagrams whose sequence number had been seen already"),
+    ("datagrams_reordered", "Datagrams that arrived after a newer one"),
+    ("retransmissions", "Requests sent again after reply_timeout (lockstep STEP, CONFIG)"),
+    ("held_steps", "Steps that held the last value (free-running: no new usable state arrived in the step)"),
+    ("degraded_steps", "Steps whose data came more than reply_timeout late (lockstep: retransmitted; free: held value older)"),
+    ("degraded_fraction", "degraded_steps / steps so far"),
+    ("degraded", "1 once the run is degraded past max_degraded_fraction (judged from 20 steps on), else 0"),
+)
+
+
+def _stop_if_running(link: RigLink) -> None:
+    """Last resort when the slave goes away (or the process exits) without fmi2Terminate."""
+    if link.sock is not None and not link.stopped:
+        link.stop(wait=0.0)
+    link.close()
+
+
+class RigInterface(BlockSlave):
+    """The manipulator plant's interface, served by a rig's real-time simulator over UDP."""
+
+    author = "fascdf"
+    description = ("Rig interface: the Manipulator plant's interface served by a rig's real-time simulator "
+                   "over UDP (lockstep or free-running)")
+    output_dependencies = {name: () for name in ("y", "y_dot", "d1", "d2", *(n for n, _ in COUNTER_OUTPUTS))}
+    # in initialisation mode the outputs follow the parameters, as the plant's do
+    initial_dependencies = {"y": ("y0",), "y_dot": ("y_dot0",), "d1": ("q", "S[*]", "mu0[*]"),
+                            "d2": ("d2_shape", "d2_amplitude", "d2_frequency")}
+
+    def __init__(self, **kwargs: Any) -> None:
+        variables = [
+            VariableSpec("u", "input", 0.0, "Control torque, sent to the rig every step", "N.m"),
+            VariableSpec("y", "output", 0.5, "Link angle (measured by the rig)", "rad"),
+            VariableSpec("y_dot", "output", -0.2, "Link angular velocity (measured by the rig)", "rad/s"),
+            VariableSpec("d1", "output", 0.0, "Disturbance d1 = S mu (from the rig, its emulator: the exosystem (16))", "rad/s2"),
+            VariableSpec("d2", "output", 0.0, "Bounded disturbance d2 (from the rig)", "rad/s2"),
+            *(VariableSpec(name, "output", 0.0, text, "s" if name in ("rig_time", "round_trip_time") else None)
+              for name, text in COUNTER_OUTPUTS),
+            *physical_parameters(),
+            VariableSpec("y0", "parameter", 0.5, "Initial link angle y(0), sent to the rig", "rad"),
+            VariableSpec("y_dot0", "parameter", -0.2, "Initial angular velocity y'(0), sent to the rig", "rad/s"),
+            *disturbance_model_parameters(with_mu0=True),
+            VariableSpec("d2_shape", "parameter", "triangle", f"Shape of d2: {', '.join(protocol.D2_SHAPES)}"),
+            VariableSpec("d2_amplitude", "parameter", 2.0, "Peak value of d2", "rad/s2"),
+            VariableSpec("d2_frequency", "parameter", 2.0, "Frequency of d2", "Hz"),
+            VariableSpec("host", "parameter", "127.0.0.1", "Address of the rig's real-time simulator"),
+            VariableSpec("port", "parameter", 47800, "UDP port of the rig's real-time simulator"),
+            VariableSpec("mode", "parameter", "lockstep",
+                         "lockstep (each step waits for the rig to advance exactly h) or free (the rig runs on its own clock)"),
+            VariableSpec("reply_timeout", "parameter", 0.02,
+                         "Lockstep: repeat a request after this long without reply; free: oldest usable state (round trip)", "s"),
+            VariableSpec("dead_timeout", "parameter", 1.0, "Stop the run after this long without a usable reply", "s"),
+            VariableSpec("max_degraded_fraction", "parameter", 0.05,
+                         "Fraction of degraded steps above which the run is flagged degraded (warning, output degraded)"),
+        ]
+        super().__init__(variables, **kwargs)
+        self.link: RigLink | None = None
+        self.start_time = 0.0
+        self.pending_error: str | None = None
+        self.warned_degraded = False
+        self.failed = False
+
+    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
+        self.start_time = start_time
+
+    def on_initialization_input(self) -> None:
+        # Until the rig answers, the outputs follow the parameters (as the plant's do).
+        values = self.values
+        values["y"], values["y_dot"], values["d2"] = values["y0"], values["y_dot0"], 0.0
+        q = values["q"]
+        if isinstance(q, int) and 1 <= q <= Q_MAX:
+            values["d1"] = sum(values[f"S[{j}]"] * values[f"mu0[{j}]"] for j in range(1, q + 1))
+
+    # -- parameters ------------------------------------------------------------------------
+    def configure(self) -> None:
+        values = self.values
+        q = read_disturbance_order(self)
+        read_physical_parameters(self)
+        for name in ("y0", "y_dot0", "d2_amplitude", "d2_frequency"):
+            self.real(name)
+        self.matrix("W", q, q)  # finite entries (raise ParameterError otherwise)
+        self.vector("S", q)
+        self.vector("mu0", q)
+        if values["d2_shape"] not in protocol.D2_SHAPES:
+            raise ParameterError(f"d2_shape must be one of {', '.join(protocol.D2_SHAPES)}, got {values['d2_shape']!r}")
+        if not self.real("d2_amplitude") >= 0.0:
+            raise ParameterError(f"d2_amplitude must be >= 0, got {values['d2_amplitude']}")
+        if not self.real("d2_frequency") > 0.0:
+            raise ParameterError(f"d2_frequency must be > 0 [Hz], got {values['d2_frequency']}")
+        if values["mode"] not in protocol.MODES:
+            raise ParameterError(f"mode must be lockstep or free, got {values['mode']!r}")
+        if not str(values["host"]).strip():
+            raise ParameterError("host must name the rig's address, e.g. 127.0.0.1")
+        if not (isinstance(values["port"], int) and 1 <= values["port"] <= 65535):
+            raise ParameterError(f"port must be 1..65535, got {values['port']}")
+        reply, dead = self.real("reply_timeout"), self.real("dead_timeout")
+        if not reply > 0.0:
+            raise ParameterError(f"reply_timeout must be > 0 [s], got {reply}")
+        if not dead > reply:
+            raise ParameterError(f"dead_timeout must be > reply_timeout ({reply} s), got {dead}")
+        if not 0.0 <= self.real("max_degraded_fraction") <= 1.0:
+            raise ParameterError(f"max_degraded_fraction must be in [0, 1], got {values['max_degraded_fraction']}")
+
+    def exit_initialization_mode(self) -> None:
+        super().exit_initialization_mode()  # parameter checks (ParameterError as every block)
+        values = self.values
+        try:
+            self.link = RigLink(str(values["host"]).strip(), values["port"], values["mode"],
+                                self.real("reply_timeout"), self.real("dead_timeout"))
+            weakref.finalize(self, _stop_if_running, self.link)   # also runs at interpreter exit
+            state = self.link.configure(values, self.start_time)
+        except (RigError, OSError) as error:
+            # Not raised (that would be fmi2Fatal): the first fmi2DoStep reports it.
+            text = str(error) if isinstance(error, RigError) else \
+                f"rig {values['host']}:{values['port']} unreachable: {error}"
+            self.pending_error = f"configuration failed: {text}"
+            if self.link is not None:
+                self.link.stop(wait=0.0)
+            return
+        self._publish(state)
+        self.log(f"{self.modelName}: {self.link.name} configured (tick {self.link.tick:g} s, "
+                 f"round trip {state.round_trip * 1e3:.3g} ms)")
+
+    # -- stepping --------------------------------------------------------------------------------
+    def _publish(self, state) -> None:
+        values, link = self.values, self.link
+        values["y"], values["y_dot"], values["d1"], values["d2"] = state.y, state.y_dot, state.d1, state.d2
+        c = link.counters
+        values["last_sequence"] = float(state.sequence)
+        values["rig_time"] = state.rig_time
+        values["round_trip_time"] = state.round_trip
+        values["rig_status"] = float(state.flags)
+        values["datagrams_rejected"] = float(c.rejected)
+        values["datagrams_lost"] = float(link.lost)
+        values["datagrams_late"] = float(c.late)
+        values["datagrams_duplicated"] = float(c.duplicated)
+        values["datagrams_reordered"] = float(c.reordered)
+        values["retransmissions"] = float(c.retransmissions)
+        values["held_steps"] = float(c.held_steps)
+        values["degraded_steps"] = float(c.degraded_steps)
+        values["degraded_fraction"] = link.degraded_fraction
+
+    def _stop_after_failure(self, message: str) -> bool:
+        self.failed = True
+        self.fail(message)
+        if self.link is not None:
+            self.link.stop(wait=0.0)
+        return False
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self.failed:
+            return self._stop_after_failure(f"called again after a failure at t = {current_time:.6g} s")
+        if self.pending_error is not None:
+            return self._stop_after_failure(self.pending_error)
+        link = self.link
+        try:
+            u = float(self.values["u"])
+            if not math.isfinite(u):   # never send a non-finite torque to a rig
+                return self._stop_after_failure(f"input u is non-finite ({u}) at t = {current_time:.6g} s; "
+                                                f"STOP sent to {link.name}")
+            if link.mode == "lockstep":
+                state = link.step_lockstep(current_time, step_size, u)
+            else:
+                state = link.step_free(current_time, step_size, u)
+            self._publish(state)
+            if not (math.isfinite(state.y) and math.isfinite(state.y_dot)):
+                return self._stop_after_failure(f"{link.name} reported a non-finite state at t = "
+                                                f"{current_time + step_size:.6g} s (u = {u})")
+            threshold = self.values["max_degraded_fraction"]
+            degraded = link.is_degraded(threshold)
+            self.values["degraded"] = 1.0 if degraded else 0.0
+            if degraded and not self.warned_degraded:
+                self.warned_degraded = True
+                c = link.counters
+                self.log(f"{self.modelName}: {link.name} degraded at t = {current_time + step_size:.6g} s: "
+                         f"{c.degraded_steps} of {c.steps} steps degraded ({link.degraded_fraction:.1%} > "
+                         f"max_degraded_fraction {threshold:g}); lost {link.lost}, late {c.late}, duplicated "
+                         f"{c.duplicated}, reordered {c.reordered}, retransmissions {c.retransmissions}, "
+                         f"held {c.held_steps}", Fmi2Status.warning)
+            return True
+        except RigError as error:
+            return self._stop_after_failure(str(error))
+        except KeyboardInterrupt:
+            return self._stop_after_failure(f"interrupted (Ctrl-C) at t = {current_time:.6g} s; STOP sent to {link.name}")
+        except Exception as error:  # never let an exception out (fmi2Fatal)
+            return self._stop_after_failure(f"internal error at t = {current_time:.6g} s: {error!r}")
+
+    def terminate(self) -> None:
+        link = self.link
+        if link is None:
+            return
+        try:
+            acknowledged = link.stop(wait=0.0 if link.silent else min(0.5, link.dead_timeout))
+            c = link.counters
+            self.log(f"{self.modelName}: {link.name}: {c.steps} steps, sent {c.sent}, accepted {c.accepted}, "
+                     f"rejected {c.rejected}, lost {link.lost}, late {c.late}, duplicated {c.duplicated}, "
+                     f"reordered {c.reordered}, retransmissions {c.retransmissions}, held {c.held_steps}, "
+                     f"degraded {link.degraded_fraction:.2%}; STOP "
+                     f"{'acknowledged' if acknowledged else 'sent, not acknowledged'}",
+                     Fmi2Status.ok if acknowledged or link.silent else Fmi2Status.warning)
+        except Exception:
+            pass
+        finally:
+            link.close()
+

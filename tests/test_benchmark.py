@@ -1,0 +1,96 @@
+"""The performance benchmark (benchmarks/bench.py) runs end to end on a tiny horizon.
+
+Only structure and correctness are checked, never timings: the machine the tests run on
+is shared and its speed says nothing about the code.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH = ROOT / "benchmarks" / "bench.py"
+ROWS = ("master", "ssp", "container", "monolithic", "master_1e-3")
+INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
+
+
+def run_bench(tmp_path: Path, *arguments: str) -> tuple[dict, str]:
+    out = tmp_path / "bench.json"
+    completed = subprocess.run([sys.executable, str(BENCH), "--out", str(out), *arguments],
+                               capture_output=True, text=True, timeout=900, cwd=str(ROOT))
+    assert completed.returncode == 0, completed.stdout[-3000:] + completed.stderr[-3000:]
+    return json.loads(out.read_text()), completed.stdout
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str]:
+    return run_bench(tmp_path_factory.mktemp("bench"), "--stop-time", "0.1", "--repeats", "1")
+
+
+def test_every_row_has_a_time_or_an_error(tiny_run: tuple[dict, str]) -> None:
+    document, _ = tiny_run
+    assert set(document["rows"]) == set(ROWS)
+    for key, row in document["rows"].items():
+        assert row["runs"], key
+        for run in row["runs"]:
+            wall, error = run.get("wall_s"), run.get("error")
+            assert (isinstance(wall, float) and wall > 0.0) or (isinstance(error, str) and error), (key, run)
+        if row["median_wall_s"] is not None:
+            assert row["median_wall_s"] > 0.0 and row["real_time_factor"] > 0.0, key
+            assert row["ratio_to_master"] > 0.0, key
+        else:
+            assert isinstance(row["error"], str) and row["error"], key
+    master = document["rows"]["master"]
+    assert master["error"] is None and master["ratio_to_master"] == pytest.approx(1.0)
+    assert master["steps"] == 1000 and master["simulated_s"] == pytest.approx(0.1)
+    assert all(isinstance(master["indexes"][k], float) for k in INDEXES)
+
+
+def test_memory_is_reported(tiny_run: tuple[dict, str]) -> None:
+    memory = tiny_run[0]["memory"]
+    assert memory["master_max_rss_mb"] > 0.0
+    assert len(memory["runs_mb"]) == 1
+
+
+def test_coarse_run_reports_its_index_deviations(tiny_run: tuple[dict, str]) -> None:
+    coarse = tiny_run[0]["rows"]["master_1e-3"]
+    assert coarse["step"] == pytest.approx(1e-3) and coarse["steps"] == 100
+    deviation = coarse["index_deviation"]
+    assert set(deviation) == set(INDEXES)
+    assert all(isinstance(deviation[k], float) and deviation[k] == deviation[k] for k in INDEXES)
+
+
+def test_rows_simulate_the_same_system(tiny_run: tuple[dict, str]) -> None:
+    """The monolithic loop is our master's arithmetic without FMI: the same numbers. The
+    other masters are Jacobi (O(h) apart); over 0.1 s they agree to about 1 %."""
+    rows = tiny_run[0]["rows"]
+    for k in INDEXES:
+        assert abs(rows["monolithic"]["index_deviation"][k]) < 1e-9, k
+    for key in ("ssp", "container"):
+        if rows[key]["median_wall_s"] is None:
+            continue  # an error string instead (checked above)
+        for k in INDEXES:
+            assert abs(rows[key]["index_deviation"][k]) < 0.05, (key, k)
+
+
+def test_table_and_targets_are_printed(tiny_run: tuple[dict, str]) -> None:
+    document, stdout = tiny_run
+    assert "| our master (run_system) |" in stdout and "| fmpy container FMU |" in stdout
+    assert len(document["targets"]) == 7
+    assert {t["status"] for t in document["targets"]} <= {"PASS", "FAIL", "n/a"}
+    for t in document["targets"]:
+        assert f"| {t['target']} |" in stdout
+
+
+def test_profile_runs(tmp_path: Path) -> None:
+    document, stdout = run_bench(tmp_path, "--stop-time", "0.01", "--repeats", "1", "--profile",
+                                 "--profile-stop-time", "0.01", *(f"--skip={k}" for k in ROWS))
+    profile = document["profile"]
+    assert "error" not in profile, profile
+    assert len(profile["parts_us_per_step"]) == 12
+    assert profile["measured_total_us_per_step"] > 0.0 and profile["sum_us_per_step"] > 0.0
+    assert "**sum of the parts**" in stdout
