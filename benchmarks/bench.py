@@ -643,6 +643,7 @@ class _StubInstance:
 
     def __init__(self, interface: Any, name: str, unpack_root: Path) -> None:
         self.interface, self.name = interface, name
+        self.messages: list[str] = []
         _StubInstance.created += 1
 
     def call(self, function: str, *args: Any) -> None:
