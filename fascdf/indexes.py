@@ -44,12 +44,13 @@ def _signal_name(node: ast.AST) -> str | None:
 def signals_used(expression: str) -> list[str]:
     """The signal names an expression reads (also checks that it parses)."""
     tree = _parse(expression)
-    names = []
+    subscripted = {id(node.value) for node in ast.walk(tree) if isinstance(node, ast.Subscript)}
+    names: list[str] = []
     for node in ast.walk(tree):
-        name = _signal_name(node)
-        if name and name not in names and not any(n.startswith(name + "[") for n in names):
+        name = None if id(node) in subscripted else _signal_name(node)
+        if name and name not in names:
             names.append(name)
-    return [n for n in names if not any(m != n and m.startswith(n) and "[" in m[len(n):len(n) + 1] for m in names)]
+    return names
 
 
 def _parse(expression: str) -> ast.Expression:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import shutil
 import signal
-import sys
 import tempfile
 import threading
 import time as clock

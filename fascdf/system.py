@@ -77,7 +77,7 @@ def _variable(interfaces: dict[str, FmuInterface], component: str, variable: str
     var = interfaces[component].variables.get(variable)
     if var is None:
         raise UserError(where, field, f"{component} has no variable {variable!r}",
-                        f"see `fascdf explain` or the FMU's modelDescription.xml")
+                        "see `fascdf explain` or the FMU's modelDescription.xml")
     return var
 
 

@@ -3,7 +3,6 @@ Failures midway keep what was recorded and mark metrics.json incomplete."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
