@@ -827,7 +827,11 @@ SELF_CONTAINED_SCRIPT = textwrap.dedent(r'''
     def editable(obj):
         return "__editable__" in (getattr(obj, "__module__", "") or "") or "__editable__" in repr(obj)
 
-    sys.path[:] = [p for p in sys.path if project_root not in p and "__editable__" not in p]
+    def in_project(entry):  # by path components: /tmp/fresh must not match /tmp/freshvenv
+        entry = os.path.abspath(entry or ".")
+        return entry == project_root or entry.startswith(project_root.rstrip(os.sep) + os.sep)
+
+    sys.path[:] = [p for p in sys.path if not in_project(p) and "__editable__" not in p]
     sys.meta_path[:] = [f for f in sys.meta_path if not editable(f)]
     sys.path_hooks[:] = [h for h in sys.path_hooks if not editable(h)]
     sys.path_importer_cache.clear()
