@@ -34,7 +34,7 @@ import re
 import types
 import uuid
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Iterable, Mapping
+from typing import Any, ClassVar, Iterable, Mapping
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu3 import DefaultExperiment, Fmi3Slave, Fmi3StepResult
@@ -260,19 +260,6 @@ class BlockSlave3(Fmi3Slave):
                            dimensions=[Dimension(start=str(n)) for n in array.shape], **options)
         self._register(variable, settable)
 
-    def _getter_for(self, name: str) -> Callable[[], Any]:
-        values = self.values
-        return lambda: values[name]
-
-    def _setter_for(self, name: str) -> Callable[[Any], None]:
-        values = self.values
-
-        def setter(value: Any) -> None:
-            values[name] = value
-            if self.in_initialization:
-                self.on_initialization_input()
-        return setter
-
     # -- fast Float64 access (pythonfmu3's generic versions loop over variable objects) ----
     def _float_names(self) -> dict[int, tuple[str, ...]]:
         """value reference -> the value keys it serialises (one for a scalar, the elements of an array)."""
@@ -419,7 +406,7 @@ class BlockSlave3(Fmi3Slave):
 _BORROWABLE = (types.FunctionType, property, staticmethod, classmethod)
 #: FMI 2 I/O (pythonfmu's variable types, value access, XML, logging): never bound, BlockSlave3
 #: has its own.
-_FMI2_IO = {"_declare", "_getter_for", "_setter_for", "_names_by_type",
+_FMI2_IO = {"_declare", "_names_by_type",
             "get_real", "set_real", "get_integer", "set_integer", "get_boolean", "set_boolean",
             "get_string", "set_string", "to_xml", "_add_units", "_write_model_structure", "log",
             "_get_log_queue", "_get_fmu_state", "_set_fmu_state"}

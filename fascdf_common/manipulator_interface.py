@@ -51,3 +51,12 @@ def read_physical_parameters(slave: BlockSlave) -> ManipulatorParameters:
     except ValueError as error:
         raise ParameterError(str(error)) from None
     return params
+
+
+def initial_plant_outputs(values: dict) -> None:
+    """Outputs of a plant-like block in initialisation mode: they follow the parameters
+    (y = y0, y' = y_dot0, d1 = S mu0 for a valid q, d2(0) = 0)."""
+    values["y"], values["y_dot"], values["d2"] = values["y0"], values["y_dot0"], 0.0
+    q = values["q"]
+    if isinstance(q, int) and 1 <= q <= Q_MAX:
+        values["d1"] = sum(values[f"S[{j}]"] * values[f"mu0[{j}]"] for j in range(1, q + 1))

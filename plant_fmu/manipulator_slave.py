@@ -6,7 +6,8 @@ from typing import Any
 
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
 from fascdf_common.manipulator_interface import (
-    Q_MAX, disturbance_model_parameters, physical_parameters, read_disturbance_order, read_physical_parameters)
+    disturbance_model_parameters, initial_plant_outputs, physical_parameters, read_disturbance_order,
+    read_physical_parameters)
 from plant_fmu.manipulator import D2_SHAPES, DEFAULT_MAX_SUBSTEP, BoundedDisturbance, ManipulatorPlant
 
 class Manipulator(BlockSlave):
@@ -55,11 +56,7 @@ class Manipulator(BlockSlave):
 
     def on_initialization_input(self) -> None:
         # In initialisation mode the outputs follow the parameters as they are set.
-        values = self.values
-        values["y"], values["y_dot"], values["d2"] = values["y0"], values["y_dot0"], 0.0
-        q = values["q"]
-        if isinstance(q, int) and 1 <= q <= Q_MAX:
-            values["d1"] = sum(values[f"S[{j}]"] * values[f"mu0[{j}]"] for j in range(1, q + 1))
+        initial_plant_outputs(self.values)
 
     def _publish(self) -> None:
         plant = self.plant

@@ -22,7 +22,8 @@ from typing import Any
 
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
 from fascdf_common.manipulator_interface import (
-    Q_MAX, disturbance_model_parameters, physical_parameters, read_disturbance_order, read_physical_parameters)
+    disturbance_model_parameters, initial_plant_outputs, physical_parameters, read_disturbance_order,
+    read_physical_parameters)
 from pythonfmu.enums import Fmi2Status
 from rig_fmu import protocol
 from rig_fmu.link import RigError, RigLink
@@ -102,11 +103,7 @@ class RigInterface(BlockSlave):
 
     def on_initialization_input(self) -> None:
         # Until the rig answers, the outputs follow the parameters (as the plant's do).
-        values = self.values
-        values["y"], values["y_dot"], values["d2"] = values["y0"], values["y_dot0"], 0.0
-        q = values["q"]
-        if isinstance(q, int) and 1 <= q <= Q_MAX:
-            values["d1"] = sum(values[f"S[{j}]"] * values[f"mu0[{j}]"] for j in range(1, q + 1))
+        initial_plant_outputs(self.values)
 
     # -- parameters ------------------------------------------------------------------------
     def configure(self) -> None:
