@@ -12,7 +12,7 @@ import itertools
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from fascdf.errors import UserError
 
@@ -163,8 +163,32 @@ def _logger_function() -> Any:
     return _LOGGER[0]
 
 
+def release(instance: Any, on_freed: Callable[[], Any] | None = None) -> None:
+    """Terminate and free an instance (FMI 2 or 3), once, and remove its unpacked folder.
+
+    After a Fatal status the standard allows no further call at all, so such an instance
+    (with its library and callbacks) is kept alive until the process ends instead.
+    """
+    if instance.freed:
+        return
+    instance.freed = True
+    if instance.worst_status >= 4:
+        _UNFREEABLE.append(instance)
+        return
+    try:
+        instance._fmu.terminate()
+    except Exception:
+        pass  # terminate is not allowed after an error; freeing still is
+    try:
+        instance._fmu.freeInstance()
+    finally:
+        if on_freed is not None:
+            on_freed()
+        shutil.rmtree(instance.unzip_dir, ignore_errors=True)
+
+
 #: Instances that returned fmi2Fatal: never called again, never unloaded (see Instance.free).
-_UNFREEABLE: list["Instance"] = []
+_UNFREEABLE: list[Any] = []
 
 
 class Instance:
@@ -261,23 +285,7 @@ class Instance:
         return getter([var.value_reference])[0]
 
     def free(self) -> None:
-        """Terminate and free; after fmi2Fatal the standard allows no further call at all, so
-        the instance (and its library and callbacks) is kept alive until the process ends."""
-        if self.freed:
-            return
-        self.freed = True
-        if self.worst_status >= 4:
-            _UNFREEABLE.append(self)
-            return
-        try:
-            self._fmu.terminate()
-        except Exception:
-            pass  # terminate is not allowed after an error; freeing still is
-        try:
-            self._fmu.freeInstance()
-        finally:
-            _LOG_SINKS.pop(self._log_key, None)
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+        release(self, on_freed=lambda: _LOG_SINKS.pop(self._log_key, None))
 
 
 def open_instance(interface: FmuInterface, name: str, unpack_root: Path) -> Any:

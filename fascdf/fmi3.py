@@ -22,12 +22,11 @@ from __future__ import annotations
 
 import ctypes
 import itertools
-import shutil
 from pathlib import Path
 from typing import Any, Sequence
 
 from fascdf.errors import UserError
-from fascdf.fmi import STATUS_NAMES, FmiCallError, FmuInterface, Variable, _number, file_sha256
+from fascdf.fmi import STATUS_NAMES, FmiCallError, FmuInterface, Variable, _number, file_sha256, release
 
 #: FMI 3 type -> the master's type (the FMI 2 names it checks and converts values by).
 MASTER_TYPE = {
@@ -114,8 +113,6 @@ def _dependencies(unknowns: Sequence[Any], inputs: tuple[str, ...], keys_of: dic
 # ----------------------------------------------------------------------------------------
 _CTYPE = {"Float64": ctypes.c_double, "Float32": ctypes.c_float}
 
-#: Instances that returned fmi3Fatal: never called again, never unloaded (see Instance3.free).
-_UNFREEABLE: list["Instance3"] = []
 
 
 class _Part:
@@ -349,22 +346,7 @@ class Instance3:
             raise
 
     def free(self) -> None:
-        """Terminate and free; after fmi3Fatal the standard allows no further call at all, so
-        the instance (and its library and callbacks) is kept alive until the process ends."""
-        if self.freed:
-            return
-        self.freed = True
-        if self.worst_status >= 4:
-            _UNFREEABLE.append(self)
-            return
-        try:
-            self._fmu.terminate()
-        except Exception:
-            pass  # terminate is not allowed after an error; freeing still is
-        try:
-            self._fmu.freeInstance()
-        finally:
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+        release(self)
 
 
 def _typed(fmi_type: str | None, start: Any) -> Any:
