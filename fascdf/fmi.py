@@ -191,7 +191,28 @@ def release(instance: Any, on_freed: Callable[[], Any] | None = None) -> None:
 _UNFREEABLE: list[Any] = []
 
 
-class Instance:
+class InstanceBase:
+    """What FMI 2 and FMI 3 instances share: status checking and value references.
+
+    Subclasses set interface, name, messages and worst_status.
+    """
+
+    interface: FmuInterface
+    name: str
+    messages: list[str]
+    worst_status: int
+
+    def check(self, function: str, status: int) -> None:
+        """The one place where FMI status codes become exceptions."""
+        if status > 1:
+            self.worst_status = max(self.worst_status, status)
+            raise FmiCallError(self.name, function, status, self.messages)
+
+    def vr(self, names: Sequence[str]) -> list[int]:
+        return [self.interface.variables[n].value_reference for n in names]
+
+
+class Instance(InstanceBase):
     """One instantiated FMI 2 Co-Simulation FMU."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
@@ -227,20 +248,11 @@ class Instance:
         self.freed = False
         self.worst_status = 0
 
-    def check(self, function: str, status: int) -> None:
-        """The one place where FMI status codes become exceptions."""
-        if status > 1:
-            self.worst_status = max(self.worst_status, status)
-            raise FmiCallError(self.name, function, status, self.messages)
-
     def call(self, function: str, *args: Any) -> None:
         try:
             getattr(self._fmu, function)(*args)
         except Exception as error:
             self.check(function, getattr(error, "status", 3))
-
-    def vr(self, names: Sequence[str]) -> list[int]:
-        return [self.interface.variables[n].value_reference for n in names]
 
     def real_buffers(self, names: Sequence[str]) -> tuple[Any, Any, int]:
         """Preallocated (value references, values) ctypes arrays for a fixed set of Reals."""

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from fascdf.errors import UserError
-from fascdf.fmi import STATUS_NAMES, FmiCallError, FmuInterface, Variable, _number, file_sha256, release
+from fascdf.fmi import (
+    STATUS_NAMES, FmiCallError, FmuInterface, InstanceBase, Variable, _number, file_sha256, release)
 
 #: FMI 3 type -> the master's type (the FMI 2 names it checks and converts values by).
 MASTER_TYPE = {
@@ -144,7 +145,7 @@ class _Request:
         self.direct = direct
 
 
-class Instance3:
+class Instance3(InstanceBase):
     """One instantiated FMI 3.0 Co-Simulation FMU, with fascdf.fmi.Instance's interface."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
@@ -193,12 +194,6 @@ class Instance3:
                 self._sizes[var.value_reference] = max(self._sizes.get(var.value_reference, 0), var.element + 1)
 
     # -- status --------------------------------------------------------------------------
-    def check(self, function: str, status: int) -> None:
-        """The one place where FMI status codes become exceptions."""
-        if status > 1:
-            self.worst_status = max(self.worst_status, status)
-            raise FmiCallError(self.name, function, status, self.messages)
-
     def call(self, function: str, *args: Any) -> None:
         """An fmpy FMU2Slave-style call by name, mapped to FMI 3."""
         if function == "setupExperiment":  # (tolerance, startTime, stopTime): FMI 3 takes them at init
@@ -217,9 +212,6 @@ class Instance3:
             self.check(function, getattr(error, "status", 3))
 
     # -- hot path --------------------------------------------------------------------------
-    def vr(self, names: Sequence[str]) -> list[int]:
-        return [self.interface.variables[n].value_reference for n in names]
-
     def real_buffers(self, names: Sequence[str]) -> tuple[Any, Any, int]:
         """Preallocated (request, values, n) for a fixed list of Real names (array elements too)."""
         n = len(names)
