@@ -4,7 +4,7 @@
 
 Runs the three Python FMUs (1e-4 s communication step, 30 s by default) in
 
-  master       our master (fascdf.master.run_system), recording every output every step
+  master       our master (fascdf.sim.master.run_system), recording every output every step
   ssp          fmpy.ssp.simulation.simulate_ssp on the exported SSP (fascdf.ssp.export_ssp)
   container    fmpy's container FMU (fmpy.container_fmu) of the same three FMUs, run with
                fmpy.simulate_fmu
@@ -44,6 +44,8 @@ import time
 import traceback
 from pathlib import Path
 from typing import Any, Callable
+
+from fascdf.files import atomic_write
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
@@ -95,8 +97,8 @@ def max_rss_mb() -> float:
 def assemble_system(fmu_dir: Path, stop_time: float, step: float, record_interval: int | None = None,
                     overrides: dict[str, str] | None = None):
     """The paper_sim_d2 scenario with the benchmark's own FMUs (never the repository's fmus/)."""
-    from fascdf.scenario import load_scenario
-    from fascdf.system import assemble
+    from fascdf.sim.scenario import load_scenario
+    from fascdf.sim.system import assemble
 
     scenario = load_scenario(SCENARIO)
     if record_interval is not None:
@@ -109,7 +111,7 @@ def index_values(expressions: dict[str, str], samples: dict[str, Any], dt: float
     """The scenario's index expressions over samples t_i, i = 1..N (fascdf.indexes)."""
     import numpy as np
 
-    from fascdf.indexes import IndexExpressionError, evaluate
+    from fascdf.sim.indexes import IndexExpressionError, evaluate
 
     out: dict[str, float | None] = {}
     for key, expression in expressions.items():
@@ -123,7 +125,7 @@ def index_values(expressions: dict[str, str], samples: dict[str, Any], dt: float
 
 
 def index_signals(expressions: dict[str, str]) -> list[str]:
-    from fascdf.indexes import signals_used
+    from fascdf.sim.indexes import signals_used
 
     names: list[str] = []
     for expression in expressions.values():
@@ -132,7 +134,7 @@ def index_signals(expressions: dict[str, str]) -> list[str]:
 
 
 def scenario_indexes() -> dict[str, str]:
-    from fascdf.scenario import load_scenario
+    from fascdf.sim.scenario import load_scenario
 
     return dict(load_scenario(SCENARIO).indexes)
 
@@ -150,7 +152,7 @@ def preload() -> None:
 # --------------------------------------------------------------------------------------
 
 def build_fmus(out_dir: Path) -> list[Path]:
-    from fascdf.build import build_all
+    from fascdf.tools.build.pythonfmu2 import build_all
 
     saved = os.environ.get("FASCDF_BUILD_DIGEST")
     try:
@@ -163,7 +165,7 @@ def build_fmus(out_dir: Path) -> list[Path]:
 
 
 def build_ssp(fmu_dir: Path, stop_time: float, out: Path) -> Path:
-    from fascdf.ssp import export_ssp
+    from fascdf.tools.ssp import export_ssp
 
     return export_ssp(assemble_system(fmu_dir, stop_time, STEP), out)
 
@@ -274,7 +276,7 @@ def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
     """A do-nothing pythonfmu FMU with our glue (3 inputs, 8 outputs); returns (fmu, script)."""
     from pythonfmu.builder import FmuBuilder
 
-    from fascdf.build import COMMON_PACKAGE
+    from fascdf.tools.build.blocks import COMMON_PACKAGE
 
     scripts = work / "trivial"
     scripts.mkdir(parents=True, exist_ok=True)
@@ -290,8 +292,8 @@ def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
 # --------------------------------------------------------------------------------------
 
 def child_master(args: argparse.Namespace) -> dict[str, Any]:
-    from fascdf.master import run_system
-    from fascdf.results import compute_indexes
+    from fascdf.sim.master import run_system
+    from fascdf.sim.results import compute_indexes
 
     overrides = dict(item.split("=", 1) for item in args.set or [])
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, args.record_interval, overrides)
@@ -599,7 +601,8 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
 def child_profile_fmi(args: argparse.Namespace) -> dict[str, Any]:
     """One set/doStep/get round trip through ctypes and pythonfmu on the do-nothing FMU,
     with the sizes each of our blocks exchanges per step."""
-    from fascdf.fmi import Instance, read_interface
+    from fascdf.fmi.fmi2 import Fmi2Instance
+    from fascdf.fmi.loader import read_interface
 
     sizes = json.loads(args.io_sizes)
     n = round(args.stop_time / args.step)
@@ -607,7 +610,7 @@ def child_profile_fmi(args: argparse.Namespace) -> dict[str, Any]:
     unpack = Path(tempfile.mkdtemp(prefix="bench_fmi_"))
     try:
         interface = read_interface(Path(args.work) / "BenchNull.fmu", "bench", "BenchNull.fmu")
-        instance = Instance(interface, "null", unpack)
+        instance = Fmi2Instance(interface, "null", unpack)
         instance.call("setupExperiment", None, 0.0, args.stop_time)
         instance.call("enterInitializationMode")
         instance.call("exitInitializationMode")
@@ -675,7 +678,7 @@ class _StubInstance:
 def child_profile_stub(args: argparse.Namespace) -> dict[str, Any]:
     """run_system with the FMUs replaced by no-op stand-ins: the master's loop alone, with
     recording at every step and with a record interval of the whole run."""
-    import fascdf.master as master
+    import fascdf.sim.master as master
 
     master.Instance = _StubInstance
     if hasattr(master, "open_instance"):  # the factory the master instantiates through
@@ -971,7 +974,7 @@ def versions() -> dict[str, str]:
 
 
 def main_parent(args: argparse.Namespace) -> int:
-    from fascdf.scenario import check_time_grid
+    from fascdf.sim.scenario import check_time_grid
 
     stop_time = args.stop_time
     check_time_grid(0.0, stop_time, STEP, "--stop-time")
@@ -1066,11 +1069,7 @@ def main_parent(args: argparse.Namespace) -> int:
             print()
             document["profile"] = profile(fmu_dir, work, min(args.profile_stop_time, stop_time), max(3, args.repeats))
             document["profile_markdown"] = print_profile(document["profile"])
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        temporary = out.with_name(f".{out.name}.part")
-        temporary.write_text(json.dumps(document, indent=2) + "\n")
-        os.replace(temporary, out)
+        out = atomic_write(Path(args.out), json.dumps(document, indent=2) + "\n")
         log(f"wrote {out}")
     finally:
         shutil.rmtree(work, ignore_errors=True)

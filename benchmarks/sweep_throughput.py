@@ -15,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from fascdf.files import atomic_write
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -49,11 +51,7 @@ def main() -> int:
     document = {"scenario": "paper_sim_d2", "stop_time": 30.0, "step": args.step, "cpu_count": os.cpu_count(),
                 "load_average": os.getloadavg(), "rows": rows,
                 "speedup_2_over_1": rows[1]["runs_per_minute"] / rows[0]["runs_per_minute"]}
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_suffix(".part")
-    temporary.write_text(json.dumps(document, indent=2) + "\n")
-    os.replace(temporary, out)
+    atomic_write(Path(args.out), json.dumps(document, indent=2) + "\n")
     print("| workers | runs | wall [s] | runs per minute |\n|---|---|---|---|")
     for row in rows:
         print(f"| {row['workers']} | {row['runs']} | {row['wall_s']:.1f} | {row['runs_per_minute']:.1f} |")

@@ -64,7 +64,7 @@ class ControlOutput:
     y_d_ddot: float
 
 
-class FasController:
+class FasControlLaw:
     """The law (38) with tau of the corrected (37) and the built-in reference."""
 
     def __init__(self, params: ManipulatorParameters = ManipulatorParameters(), r: float = 12.0,

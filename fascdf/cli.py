@@ -28,15 +28,15 @@ def _progress_bar(total: int, quiet: bool):
 def command_build(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else (Path("fmus") / "fmi3" if args.fmi == 3 else Path("fmus"))
     if args.fmi == 3:
-        from fascdf.build_fmi3 import build_all_fmi3
+        from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 
         paths = build_all_fmi3(out)
     else:
-        from fascdf.build import build_all
+        from fascdf.tools.build.pythonfmu2 import build_all
 
         paths = build_all(out)
         if not args.no_c:
-            from fascdf.build_c import build_c_plant
+            from fascdf.tools.build.compiled import build_c_plant
 
             try:
                 paths.append(build_c_plant(out))
@@ -49,12 +49,12 @@ def command_build(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace):
-    from fascdf.scenario import load_scenario
-    from fascdf.system import assemble, parse_overrides, parse_swaps
+    from fascdf.sim.scenario import load_scenario, resolve_scenario
+    from fascdf.sim.system import assemble, parse_overrides, parse_swaps
 
     path = resolve_scenario(args.scenario)
     if path.suffix == ".ssp" or (path / "SystemStructure.ssd").is_file():
-        from fascdf.ssp import load_ssp
+        from fascdf.tools.ssp import load_ssp
 
         scenario = load_ssp(path)
         for value, option, field in ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step")):
@@ -67,20 +67,15 @@ def _load(args: argparse.Namespace):
                     parse_swaps(args.swap or []))
 
 
-def resolve_scenario(text: str) -> Path:
-    """A path, or the name of a scenario in ./scenarios (paper_sim_d2 -> scenarios/paper_sim_d2.toml)."""
-    path = Path(text)
-    if path.is_file():
-        return path
-    for candidate in (Path("scenarios") / f"{text}.toml", Path("scenarios") / text, path.with_suffix(".toml")):
-        if candidate.is_file():
-            return candidate
-    return path
-
-
 def command_run(args: argparse.Namespace) -> int:
-    from fascdf.master import run_system
-    from fascdf.results import compute_indexes, metrics_document, write_figures, write_metrics, write_signals_csv
+    from fascdf.sim.master import run_system
+    from fascdf.sim.results import (
+        compute_indexes,
+        metrics_document,
+        write_figures,
+        write_metrics,
+        write_signals_csv,
+    )
 
     if args.realtime is not None and not args.realtime > 0:
         raise UserError("--realtime", str(args.realtime), "must be > 0", "e.g. --realtime 1 for real time")
@@ -114,7 +109,7 @@ def command_run(args: argparse.Namespace) -> int:
 
 
 def command_export_ssp(args: argparse.Namespace) -> int:
-    from fascdf.ssp import export_ssp
+    from fascdf.tools.ssp import export_ssp
 
     system = _load(args)
     path = export_ssp(system, Path(args.output))
@@ -184,10 +179,12 @@ def parser() -> argparse.ArgumentParser:
     compare.add_argument("dir_a")
     compare.add_argument("dir_b")
     compare.set_defaults(func=command_compare)
-    from fascdf.sweep import add_sweep_commands  # cheap: dask loads when a sweep runs
+    from fascdf.tools.sweep.cli import (
+        add_sweep_commands,  # cheap: dask loads when a sweep runs
+    )
 
     add_sweep_commands(sub)
-    from fascdf.rig_emulator import add_rig_commands
+    from fascdf.tools.rig_emulator.cli import add_rig_commands
 
     add_rig_commands(sub)
     return top

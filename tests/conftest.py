@@ -18,7 +18,7 @@ BUILT_FMUS = (*FMU_NAMES, "RigInterface")
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Folder holding the built FMUs (the three blocks and RigInterface.fmu), built once."""
-    from fascdf.build import build_all
+    from fascdf.tools.build.pythonfmu2 import build_all
 
     out_dir = tmp_path_factory.mktemp("fmus")
     built = [Path(p) for p in build_all(out_dir)]

@@ -39,8 +39,9 @@ from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
 from scipy.linalg import expm
 
-from fascdf import build_c
-from fascdf.build_c import build_c_plant
+from fascdf.tools.build import compiled as build_c
+from fascdf.tools.build.archive import FIXED_ZIP_TIME
+from fascdf.tools.build.compiled import build_c_plant
 
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = range(5)
 OUTPUTS = ("y", "y_dot", "d1", "d2")
@@ -246,7 +247,7 @@ def test_archive_layout(c_fmu: Path) -> None:
             "sources/manipulator_guid.h"} <= set(names)
     expected_sources = {f"sources/{p.name}" for p in [*build_c.library_sources(), *build_c.library_headers()]}
     assert expected_sources <= set(names)
-    assert all(i.date_time == build_c.FIXED_ZIP_TIME for i in infos)
+    assert all(i.date_time == FIXED_ZIP_TIME for i in infos)
     assert not any("python" in n.lower() or n.startswith("resources/") for n in names)
 
 

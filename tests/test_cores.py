@@ -22,7 +22,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import block_diag
 
-from controller_fmu.fas_controller import FasController, Reference
+from controller_fmu.fas_controller import FasControlLaw, Reference
 from fascdf_common.manipulator import ManipulatorParameters
 from observer_fmu.cdf_observer import (
     ManipulatorObserver,
@@ -528,11 +528,11 @@ def test_reference_and_controller_validation() -> None:
     with pytest.raises(ValueError):
         Reference(amplitude=float("nan")).validate()
     with pytest.raises(ValueError):
-        FasController(r=0.5)  # Section 4: r >= 1
+        FasControlLaw(r=0.5)  # Section 4: r >= 1
 
 
 def test_controller_law_matches_equations_37_38() -> None:
-    controller = FasController(PARAMS, r=12.0)
+    controller = FasControlLaw(PARAMS, r=12.0)
     r = 12.0
     for t, y, z2_hat, d1_hat in [(0.0, 0.5, 1.8, 0.0), (3.7, -0.2, 0.4, 1.1), (11.0, 1.3, -2.0, -0.6)]:
         out = controller.control(t, y, z2_hat, d1_hat)
@@ -725,7 +725,7 @@ def test_theorem1_paper_claim_residual_shrinks_from_alpha_2_to_4() -> None:
 # ========================================================================================
 # 11. Theorem 2: closed loop plant + observer + controller (no FMI)
 # ========================================================================================
-class PrintedErratumController(FasController):
+class PrintedErratumController(FasControlLaw):
     """tau as printed in (37): y_d' where the derivation gives y_d'' (NOTES.md erratum)."""
 
     def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
@@ -733,7 +733,7 @@ class PrintedErratumController(FasController):
 
 
 @functools.cache
-def closed_loop_beta(controller_class: type[FasController], d2_shape: str, t_end: float,
+def closed_loop_beta(controller_class: type[FasControlLaw], d2_shape: str, t_end: float,
                      h: float) -> tuple[np.ndarray, np.ndarray]:
     """Loop k: u = control(t_k, y_k, z2_hat, d1_hat); plant.advance; observer.step(y_k, u)."""
     plant = ManipulatorPlant(d2=BoundedDisturbance(shape=d2_shape))
@@ -754,7 +754,7 @@ def closed_loop_beta(controller_class: type[FasController], d2_shape: str, t_end
 
 
 def test_theorem2_tracking_error_vanishes_without_d2() -> None:
-    t, beta = closed_loop_beta(FasController, "none", 25.0, 1e-3)
+    t, beta = closed_loop_beta(FasControlLaw, "none", 25.0, 1e-3)
     assert abs(beta[0]) == pytest.approx(0.5)  # y(0) = 0.5, y_d(0) = 0
     # In continuous time beta -> 0 (Theorem 2 with the corrected (37)). The sampled loop
     # holds u over h = 1e-3, an acceleration error ~ (h/2) |du*/dt| / a filtered by
@@ -763,7 +763,7 @@ def test_theorem2_tracking_error_vanishes_without_d2() -> None:
 
 
 def test_theorem2_printed_erratum_form_does_not_converge() -> None:
-    t, beta_ok = closed_loop_beta(FasController, "none", 25.0, 1e-3)
+    t, beta_ok = closed_loop_beta(FasControlLaw, "none", 25.0, 1e-3)
     _, beta_bad = closed_loop_beta(PrintedErratumController, "none", 25.0, 1e-3)
     tail_ok = np.max(np.abs(tail(beta_ok, t, 5.0)))
     tail_bad = np.max(np.abs(tail(beta_bad, t, 5.0)))

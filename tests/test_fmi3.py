@@ -1,13 +1,12 @@
 """The FMI 3.0 Co-Simulation versions of the three blocks, and FMI 3 in the master.
 
-The FMI 3 FMUs are built once per session into a pytest folder (fascdf.build_fmi3), the FMI 2
+The FMI 3 FMUs are built once per session into a pytest folder (fascdf.tools.build.pythonfmu3), the FMI 2
 ones come from conftest's `fmu_dir`. Checked: fmpy validation, the same variable names and
 interface as FMI 2 (arrays exposed by the master element-wise as W[1,2]), reproducible
 bytes, bit-for-bit the same outputs as FMI 2 when stepped through fmpy, and the paper
 scenario in the master with all-FMI 2, all-FMI 3 and mixed components.
 
-The master's instances are created through fascdf.fmi.open_instance: until master.py
-calls it, these tests monkeypatch `fascdf.master.Instance` with it. Everything that makes an
+The master's instances are created through fascdf.fmi.loader.open_instance. Everything that makes an
 FMU fail runs in a subprocess (pythonfmu and pythonfmu3 both turn a Python exception into
 Fatal, after which the process must not call or free that instance again).
 """
@@ -29,13 +28,13 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-import fascdf.master
-from fascdf.fmi import Instance, open_instance, read_interface
-from fascdf.fmi3 import Instance3
-from fascdf.master import run_system
-from fascdf.results import compute_indexes
-from fascdf.scenario import load_scenario
-from fascdf.system import assemble
+from fascdf.fmi.fmi2 import Fmi2Instance
+from fascdf.fmi.loader import open_instance, read_interface
+from fascdf.fmi.fmi3 import Fmi3Instance
+from fascdf.sim.master import run_system
+from fascdf.sim.results import compute_indexes
+from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import assemble
 
 REPO = Path(__file__).resolve().parent.parent
 FMU_NAMES = ("Manipulator", "CdfObserver", "FasController")
@@ -53,7 +52,7 @@ Q3_S = [0.0, 1.0, 1.0]
 @pytest.fixture(scope="session")
 def fmu3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Manipulator.fmu, CdfObserver.fmu, FasController.fmu as FMI 3.0, built once."""
-    from fascdf.build_fmi3 import build_all_fmi3
+    from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 
     out_dir = tmp_path_factory.mktemp("fmus3")
     saved = os.environ.get("FASCDF_BUILD_DIGEST")
@@ -62,13 +61,6 @@ def fmu3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     assert [p.name for p in built] == [f"{n}.fmu" for n in FMU_NAMES]
     assert all(p.parent == out_dir and p.stat().st_size > 0 for p in built)
     return out_dir
-
-
-@pytest.fixture
-def master_opens_fmi3(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Until master.py calls open_instance itself (then this does nothing)."""
-    if not hasattr(fascdf.master, "open_instance"):
-        monkeypatch.setattr(fascdf.master, "Instance", open_instance)
 
 
 # ======================================================================================
@@ -121,7 +113,7 @@ def test_bundled_packages(fmu3_dir: Path, name: str) -> None:
 
 
 def test_build_is_reproducible(fmu3_dir: Path, tmp_path: Path) -> None:
-    from fascdf.build_fmi3 import build_all_fmi3
+    from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 
     for path in build_all_fmi3(tmp_path / "again"):
         assert path.read_bytes() == (fmu3_dir / path.name).read_bytes(), path.name
@@ -150,11 +142,11 @@ def test_same_interface_as_fmi2(fmu_dir: Path, fmu3_dir: Path, name: str) -> Non
 
 
 def test_open_instance_dispatch_and_same_api(fmu_dir: Path, fmu3_dir: Path, tmp_path: Path) -> None:
-    public = {n for n in dir(Instance) if not n.startswith("_")}
-    assert public <= {n for n in dir(Instance3) if not n.startswith("_")}
+    public = {n for n in dir(Fmi2Instance) if not n.startswith("_")}
+    assert public <= {n for n in dir(Fmi3Instance) if not n.startswith("_")}
     made = []
     try:
-        for folder, kind in ((fmu_dir, Instance), (fmu3_dir, Instance3)):
+        for folder, kind in ((fmu_dir, Fmi2Instance), (fmu3_dir, Fmi3Instance)):
             instance = open_instance(read_interface(folder / "FasController.fmu", "test", "x"), f"c{len(made)}", tmp_path)
             made.append(instance)
             assert type(instance) is kind
@@ -309,7 +301,6 @@ def run(path: Path, overrides: dict[str, str] | None = None, stop_time: float = 
     return system, result, compute_indexes(system, result)
 
 
-@pytest.mark.usefixtures("master_opens_fmi3")
 def test_master_paper_scenario_fmi2_fmi3_mixed(fmu_dir: Path, fmu3_dir: Path, tmp_path: Path) -> None:
     """(a) all FMI 2, (b) all FMI 3, (c) plant FMI 3 with the others FMI 2: 0.5 s at 1e-4 s."""
     runs = {label: run(scenario_copy(tmp_path / label, plant, others))
@@ -331,7 +322,6 @@ def test_master_paper_scenario_fmi2_fmi3_mixed(fmu_dir: Path, fmu3_dir: Path, tm
             assert np.allclose(result.signals[signal], values, rtol=0.0, atol=1e-12), (label, signal)
 
 
-@pytest.mark.usefixtures("master_opens_fmi3")
 def test_master_sets_array_elements(fmu_dir: Path, fmu3_dir: Path, tmp_path: Path) -> None:
     """--set on elements of FMI 3 arrays (read-modify-write of the whole array) acts as on
     FMI 2's scalars: here an exosystem with q = 3 and a changed mu(0)."""
@@ -350,7 +340,7 @@ def test_master_sets_array_elements(fmu_dir: Path, fmu3_dir: Path, tmp_path: Pat
 def test_instance3_element_access(fmu3_dir: Path, tmp_path: Path) -> None:
     """Buffers over arbitrary elements (not whole arrays in order) and by-name access agree."""
     interface = read_interface(fmu3_dir / "CdfObserver.fmu", "test", "observer")
-    instance = Instance3(interface, "observer", tmp_path)
+    instance = Fmi3Instance(interface, "observer", tmp_path)
     try:
         instance.call("setupExperiment", None, 0.0, 1.0)
         instance.set_value("q", 3)
@@ -392,7 +382,7 @@ def test_nonzero_start_is_reinitialised_with_a_warning(fmu3_dir: Path, tmp_path:
     """pythonfmu3 0.3.4 drops fmi3EnterInitializationMode's startTime: the block re-initialises
     at the first step's time and says so (a known limitation, see fascdf_common.fmi3_slave)."""
     interface = read_interface(fmu3_dir / "Manipulator.fmu", "test", "plant")
-    instance = Instance3(interface, "plant", tmp_path)
+    instance = Fmi3Instance(interface, "plant", tmp_path)
     try:
         instance.call("setupExperiment", None, 2.0, 3.0)
         instance.call("enterInitializationMode")
@@ -410,13 +400,11 @@ def test_fmu_error_reaches_the_master_with_its_message(fmu3_dir: Path, tmp_path:
     scenario = scenario_copy(tmp_path, fmu3_dir, fmu3_dir)
     code = textwrap.dedent(f"""
         from pathlib import Path
-        import fascdf.master
-        from fascdf.fmi import open_instance
-        from fascdf.scenario import load_scenario
-        from fascdf.system import assemble
-        fascdf.master.Instance = open_instance
+        import fascdf.sim.master
+        from fascdf.sim.scenario import load_scenario
+        from fascdf.sim.system import assemble
         system = assemble(load_scenario(Path({str(scenario)!r})), {{"observer.alpha": "0.5"}}, 0.01, None)
-        result = fascdf.master.run_system(system)
+        result = fascdf.sim.master.run_system(system)
         print(result.completed, result.steps_done)
         print(result.error)
     """)

@@ -10,10 +10,10 @@ import pytest
 
 import monolithic_reference as reference
 from fascdf.cli import main
-from fascdf.master import RunResult, run_system
-from fascdf.results import compute_indexes
-from fascdf.scenario import load_scenario
-from fascdf.system import System, assemble
+from fascdf.sim.master import RunResult, run_system
+from fascdf.sim.results import compute_indexes
+from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import System, assemble
 
 REPO = Path(__file__).resolve().parent.parent
 INDEX_KEYS = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
@@ -115,7 +115,7 @@ def test_design_parameters_and_residual_errors(fmu_dir: Path, tmp_path: Path) ->
 def test_c_plant_gives_the_python_plants_indexes(fmu_dir: Path, tmp_path: Path, stop: float) -> None:
     """The compiled plant (same numerics in C) swapped in: indexes within 1e-6 relative
     (measured over 30 s: within 2e-16)."""
-    from fascdf.build_c import build_c_plant
+    from fascdf.tools.build.compiled import build_c_plant
 
     c_plant = build_c_plant(tmp_path / "c")
     path = scenario_copy("paper_sim_d2", fmu_dir, tmp_path)

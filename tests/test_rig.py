@@ -31,12 +31,14 @@ if str(PROJECT_ROOT) not in sys.path:  # rig_fmu is not (yet) among the installe
 # the working tree's modules, imported before any FMU is loaded
 from rig_fmu import protocol as p  # noqa: E402
 from rig_fmu.link import RigLink  # noqa: E402
-from fascdf.build import BlockSource, build_block  # noqa: E402
-from fascdf.master import RunResult, run_system  # noqa: E402
-from fascdf.results import compute_indexes, metrics_document, write_metrics  # noqa: E402
-from fascdf.rig_emulator import DEFAULT_CONFIG, add_rig_commands  # noqa: E402
-from fascdf.scenario import load_scenario  # noqa: E402
-from fascdf.system import System, assemble, swap_problems  # noqa: E402
+from fascdf.tools.build.blocks import BlockSource
+from fascdf.tools.build.pythonfmu2 import build_block
+from fascdf.sim.master import RunResult, run_system
+from fascdf.sim.results import compute_indexes, metrics_document, write_metrics
+from fascdf.tools.rig_emulator.cli import add_rig_commands
+from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
+from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import System, assemble, swap_problems
 from test_master import scenario_copy  # noqa: E402
 
 RIG_BLOCK = BlockSource("RigInterface", "rig_fmu", "rig_interface_slave.py")
@@ -82,7 +84,7 @@ class Emulator:
 
     def __enter__(self) -> "Emulator":
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "fascdf.rig_emulator", "--port", "0", *self.args],
+            [sys.executable, "-m", "fascdf.tools.rig_emulator", "--port", "0", *self.args],
             cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         threading.Thread(target=self._read, daemon=True).start()
         try:
@@ -177,10 +179,11 @@ class RigDriver:
     FMU messages to itself unless a call fails)."""
 
     def __init__(self, fmu: Path, tmp_path: Path, **params: Any) -> None:
-        from fascdf.fmi import Instance, read_interface
+        from fascdf.fmi.fmi2 import Fmi2Instance
+        from fascdf.fmi.loader import read_interface
 
         self.interface = read_interface(fmu, "test", "rig")
-        self.instance = Instance(self.interface, "rig", tmp_path)
+        self.instance = Fmi2Instance(self.interface, "rig", tmp_path)
         self.instance.call("setupExperiment", None, 0.0, None)
         for name, value in params.items():
             self.instance.set_value(name, value)
@@ -189,7 +192,7 @@ class RigDriver:
 
     def run(self, steps: int, h: float, pace: bool) -> int:
         """Step with u = 0 (paced at h if asked); the number of steps done before a failure."""
-        from fascdf.fmi import FmiCallError
+        from fascdf.fmi.status import FmiCallError
 
         start = time.perf_counter()
         for k in range(steps):
@@ -242,7 +245,7 @@ def test_sequence_tracker_classes() -> None:
 def test_rig_fmu_has_the_plant_interface(rig_dir: Path, tmp_path: Path) -> None:
     from fmpy.validation import validate_fmu
 
-    from fascdf.fmi import read_interface
+    from fascdf.fmi.loader import read_interface
 
     path = rig_dir / "RigInterface.fmu"
     assert validate_fmu(str(path)) == []
@@ -272,7 +275,7 @@ def test_rig_emulator_subcommand() -> None:
     assert callable(args.func)
     defaults = top.parse_args(["rig-emulator"])
     assert defaults.port == 47800 and defaults.mode == "lockstep" and defaults.tick == 1e-4
-    bad = subprocess.run([sys.executable, "-m", "fascdf.rig_emulator", "--drop", "2"], cwd=PROJECT_ROOT,
+    bad = subprocess.run([sys.executable, "-m", "fascdf.tools.rig_emulator", "--drop", "2"], cwd=PROJECT_ROOT,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--drop" in bad.stderr and "probability" in bad.stderr
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fascdf.cli import main
-from fascdf.master import run_system
-from fascdf.scenario import load_scenario
-from fascdf.system import assemble
+from fascdf.sim.master import run_system
+from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import assemble
 from toy_blocks import build_toy_fmus
 
 

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from fascdf.cli import main
-from fascdf.master import run_system
-from fascdf.results import compute_indexes
-from fascdf.scenario import load_scenario
-from fascdf.ssp import load_ssp
-from fascdf.system import assemble
+from fascdf.sim.master import run_system
+from fascdf.sim.results import compute_indexes
+from fascdf.sim.scenario import load_scenario
+from fascdf.tools.ssp import load_ssp
+from fascdf.sim.system import assemble
 from test_master import INDEX_KEYS, scenario_copy
 
 STOP, STEP = 2.0, 1e-4

@@ -19,13 +19,15 @@ from pathlib import Path
 import pytest
 
 from fascdf.errors import UserError
-from fascdf.fmi import file_sha256
-from fascdf.master import run_system
-from fascdf.results import compute_indexes
-from fascdf.scenario import load_scenario
-from fascdf.sweep import (SweepSpec, add_sweep_commands, draw_sample, parse_dist, parse_grid, plan_runs,
-                          read_table, run_sweep, sample_seeds)
-from fascdf.system import assemble
+from fascdf.files import file_sha256
+from fascdf.sim.master import run_system
+from fascdf.sim.results import compute_indexes
+from fascdf.sim.scenario import load_scenario
+from fascdf.tools.sweep.cli import add_sweep_commands
+from fascdf.tools.sweep.plan import SweepSpec, draw_sample, parse_dist, parse_grid, plan_runs, sample_seeds
+from fascdf.tools.sweep.runner import run_sweep
+from fascdf.tools.sweep.table import read_table
+from fascdf.sim.system import assemble
 from test_master import scenario_copy
 
 GRID = ["--grid", "observer.alpha=1.5,2,3", "--grid", "controller.r=10,12"]
@@ -104,7 +106,7 @@ def build_toy(folder: Path, level: float) -> Path:
     """The toy FMU (module sweep_toy_slave, FMU SweepToy.fmu) with output constant LEVEL."""
     from pythonfmu.builder import FmuBuilder
 
-    from fascdf.build import COMMON_PACKAGE
+    from fascdf.tools.build.blocks import COMMON_PACKAGE
 
     folder.mkdir(parents=True, exist_ok=True)
     script = folder / "sweep_toy_slave.py"
@@ -300,7 +302,7 @@ def test_run_task_never_raises(paper: Path) -> None:
     """Whatever goes wrong inside a task comes back as a plain-string error row (picklable)."""
     import pickle
 
-    from fascdf.sweep import run_task
+    from fascdf.tools.sweep.worker import run_task
 
     task = {"run_id": 3, "scenario": load_scenario(paper), "fmus": {"plant": "0" * 64}, "overrides": {},
             "stop_time": 0.01, "step": None, "plugin": None, "values": {}, "seed": None}
@@ -470,7 +472,7 @@ def test_rebuilt_fmu_runs_new_code_on_a_long_lived_worker(sweep_dir: Path, tmp_p
 
 
 def test_sweep_plot(local_grid: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    from fascdf.sweep_plot import Table, paper_case_rows, pareto_front
+    from fascdf.tools.sweep.plot import Table, paper_case_rows, pareto_front
 
     capsys.readouterr()
     assert sweep_cli(["sweep-plot", str(local_grid / "runs.csv"), "--out", str(tmp_path / "figs")]) == 0

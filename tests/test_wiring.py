@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 
 from fascdf.cli import main
-from fascdf.master import run_system
-from fascdf.results import compute_indexes
-from fascdf.scenario import load_scenario
-from fascdf.system import assemble
+from fascdf.sim.master import run_system
+from fascdf.sim.results import compute_indexes
+from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import assemble
 from test_master import scenario_copy
 from toy_blocks import build_toy_fmus
 

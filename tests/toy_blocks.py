@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fascdf.build import COMMON_PACKAGE
+from fascdf.tools.build.blocks import COMMON_PACKAGE
 
 SOURCES = {
     "toy_source_slave": '''

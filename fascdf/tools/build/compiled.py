@@ -15,13 +15,12 @@ The C sources live in plant_c/ (see plant_c/README.md). `build_c_plant(out_dir)`
 Builds are byte-reproducible (same sources and compiler -> same FMU bytes). The FMU needs
 neither Python nor any library beyond libc and libm at run time.
 
-Command line: python -m fascdf.build_c --out DIR
+Command line: python -m fascdf.tools.build.compiled --out DIR
 """
 from __future__ import annotations
 
 import argparse
 import hashlib
-import io
 import os
 import platform
 import shlex
@@ -30,17 +29,19 @@ import subprocess
 import sys
 import tempfile
 import uuid
-import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-C_SOURCE_DIR = PROJECT_ROOT / "plant_c"
+from fascdf.files import atomic_write
+from fascdf.tools.build.archive import zip_bytes
+from fascdf.tools.build.blocks import PROJECT_ROOT
+
+C_SOURCE_DIR = PROJECT_ROOT / "c" / "manipulator_legacy"
+FMI2_HEADERS = PROJECT_ROOT / "c" / "include" / "fmi2"
 GENERATOR = Path("tools") / "gen_model_description.c"  # relative to C_SOURCE_DIR
 MODEL_IDENTIFIER = "ManipulatorC"
 GUID_HEADER = "manipulator_guid.h"
 PLATFORM = "linux64"
-FIXED_ZIP_TIME = (2020, 1, 1, 0, 0, 0)
 
 #: Flags of the FMU's shared library. Beyond the required set: -ffp-contract=off keeps
 #: the compiler from fusing a*b+c into an FMA (which would change rounding relative to
@@ -59,7 +60,7 @@ def library_sources() -> list[Path]:
 
 
 def library_headers() -> list[Path]:
-    return sorted(C_SOURCE_DIR.glob("*.h"))
+    return sorted([*C_SOURCE_DIR.glob("*.h"), *FMI2_HEADERS.glob("*.h")])
 
 
 def generator_source() -> Path:
@@ -70,7 +71,7 @@ def source_digest() -> str:
     """SHA-256 over the C sources, headers, generator and compiler flags, in a fixed order."""
     digest = hashlib.sha256()
     for path in [*library_sources(), *library_headers(), generator_source()]:
-        digest.update(path.relative_to(C_SOURCE_DIR).as_posix().encode())
+        digest.update(path.name.encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())
         digest.update(b"\0")
@@ -130,31 +131,6 @@ def build_description(sources: list[str]) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-def _zip_bytes(entries: dict[str, bytes]) -> bytes:
-    """A ZIP archive of entries: sorted names, fixed timestamps and permissions."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=FIXED_ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.create_system = 3  # Unix, whatever the building host
-            info.external_attr = 0o644 << 16
-            archive.writestr(info, entries[name])
-    return buffer.getvalue()
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def build_c_plant(out_dir: Path) -> Path:
     """Build out_dir/ManipulatorC.fmu from plant_c/ and return its path.
 
@@ -206,12 +182,12 @@ def build_c_plant(out_dir: Path) -> Path:
             "sources/buildDescription.xml": build_description(sources),
             **{f"sources/{name}": data for name, data in shipped.items()},
         }
-    _atomic_write(target, _zip_bytes(entries))
+    atomic_write(target, zip_bytes(entries))
     return target
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fascdf.build_c", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m fascdf.tools.build.compiled", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "fmus", help="output folder (default: fmus/)")
     args = parser.parse_args(argv)
     try:

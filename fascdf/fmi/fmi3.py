@@ -1,7 +1,6 @@
 """FMI 3.0 Co-Simulation for the master: the interface of an FMI 3 FMU and one instance.
 
-`interface_from_fmi3` gives the same `FmuInterface` as fascdf.fmi.read_interface does for
-FMI 2, so scenarios, the schedule and the recording need not know the version:
+`read_fmi3_interface` gives the same `FmuInterface` as fascdf.fmi.fmi2 does for FMI 2, so scenarios, the schedule and the recording need not know the version:
 
 - types: Float64/Float32 -> "Real", Int8..UInt64 -> "Integer", Boolean, String, Enumeration
   keep their names; the FMI 3 type is kept in `Variable.fmi_type`.
@@ -12,7 +11,7 @@ FMI 2, so scenarios, the schedule and the recording need not know the version:
 - dependencies: ModelStructure Output / InitialUnknown (value references; an array's
   dependencies hold for each of its elements); a missing attribute means all inputs.
 
-`Instance3` has fascdf.fmi.Instance's methods and attributes. The FMI 2 call names the
+`Fmi3Instance` has fascdf.fmi.fmi2.Fmi2Instance's methods and attributes. The FMI 2 call names the
 master uses map to FMI 3: setupExperiment is remembered and passed to
 fmi3EnterInitializationMode (tolerance, start, stop); exitInitializationMode enters Step
 Mode (no event mode). The hot calls (fmi3SetFloat64, fmi3GetFloat64, fmi3DoStep) go
@@ -26,8 +25,16 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from fascdf.errors import UserError
-from fascdf.fmi import (
-    STATUS_NAMES, FmiCallError, FmuInterface, InstanceBase, Variable, _number, file_sha256, release)
+from fascdf.files import file_sha256
+from fascdf.fmi.model import (
+    FmuInterface,
+    Variable,
+    complete_dependencies,
+    dependency_table,
+    optional_number,
+)
+from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
+from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
 
 #: FMI 3 type -> the master's type (the FMI 2 names it checks and converts values by).
 MASTER_TYPE = {
@@ -44,7 +51,7 @@ def element_names(base: str, shape: tuple[int, ...]) -> list[str]:
             for index in itertools.product(*(range(1, n + 1) for n in shape))]
 
 
-def interface_from_fmi3(path: Path, md: Any, where: str, field_name: str) -> FmuInterface:
+def read_fmi3_interface(path: Path, md: Any, where: str, field_name: str) -> FmuInterface:
     """The FmuInterface of an FMI 3.0 Co-Simulation FMU (md: fmpy's model description)."""
     variables: dict[str, Variable] = {}
     keys_of: dict[str, list[str]] = {}   # FMI 3 variable name -> its interface names
@@ -60,7 +67,7 @@ def interface_from_fmi3(path: Path, md: Any, where: str, field_name: str) -> Fmu
         unit = v.unit or (getattr(v.declaredType, "unit", None) if v.declaredType else None)
         common = dict(value_reference=v.valueReference, type=kind, causality=v.causality,
                       variability=v.variability, unit=unit, description=v.description or "",
-                      minimum=_number(v.min), maximum=_number(v.max))
+                      minimum=optional_number(v.min), maximum=optional_number(v.max))
         if not v.dimensions:
             add(Variable(name=v.name, start=v.start, fmi_type=v.type, **common))
             keys_of[v.name] = [v.name]
@@ -76,37 +83,16 @@ def interface_from_fmi3(path: Path, md: Any, where: str, field_name: str) -> Fmu
         for k, name in enumerate(names):
             add(Variable(name=name, start=starts[k] if starts else None, fmi_type=v.type, element=k, **common))
         keys_of[v.name] = names
-    inputs = tuple(n for n, var in variables.items() if var.causality == "input")
-    outputs_deps = _dependencies(md.outputs, inputs, keys_of, variables)
-    initial_deps = _dependencies(md.initialUnknowns, inputs, keys_of, variables)
-    for name, var in variables.items():
-        if var.causality == "output":
-            outputs_deps.setdefault(name, inputs)
-            initial_deps.setdefault(name, outputs_deps[name])
+    outputs_deps = dependency_table(md.outputs, variables, keys_of)
+    initial_deps = dependency_table(md.initialUnknowns, variables, keys_of)
+    complete_dependencies(variables, outputs_deps, initial_deps)
     experiment = md.defaultExperiment
-    step = _number(experiment.stepSize) if experiment is not None else None
+    step = optional_number(experiment.stepSize) if experiment is not None else None
     return FmuInterface(path=path, model_name=md.modelName,
                         model_identifier=md.coSimulation.modelIdentifier, fmi_version=md.fmiVersion,
                         guid=md.guid, variables=variables, output_dependencies=outputs_deps,
                         initial_dependencies=initial_deps, default_step=step,
                         sha256=file_sha256(path), model_description=md)
-
-
-def _dependencies(unknowns: Sequence[Any], inputs: tuple[str, ...], keys_of: dict[str, list[str]],
-                  variables: dict[str, Variable]) -> dict[str, tuple[str, ...]]:
-    """Input dependencies of each unknown (each element of an array unknown); a missing
-    attribute means 'all inputs'."""
-    table: dict[str, tuple[str, ...]] = {}
-    for unknown in unknowns:
-        deps = unknown.dependencies
-        if deps is None:
-            names = inputs
-        else:
-            names = tuple(key for d in deps for key in keys_of.get(d.name, ())
-                          if variables[key].causality == "input")
-        for key in keys_of.get(unknown.variable.name, ()):
-            table[key] = names
-    return table
 
 
 # ----------------------------------------------------------------------------------------
@@ -145,8 +131,8 @@ class _Request:
         self.direct = direct
 
 
-class Instance3(InstanceBase):
-    """One instantiated FMI 3.0 Co-Simulation FMU, with fascdf.fmi.Instance's interface."""
+class Fmi3Instance(InstanceBase):
+    """One instantiated FMI 3.0 Co-Simulation FMU, with Fmi2Instance's interface."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
         from fmpy import extract
@@ -158,20 +144,24 @@ class Instance3(InstanceBase):
         self.freed = False
         self.worst_status = 0
         self.unzip_dir = Path(extract(str(interface.path), unzipdir=str(unpack_root / name)))
-        self._fmu = FMU3Slave(guid=interface.guid, unzipDirectory=str(self.unzip_dir),
-                              modelIdentifier=interface.model_identifier, instanceName=name)
+        sink = trace_sink()
+        self._fmu = load_library(name, "fmi3", lambda: FMU3Slave(
+            guid=interface.guid, unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=interface.model_identifier, instanceName=name,
+            fmiCallLogger=fmpy_logger(name, sink) if sink else None))
         messages = self.messages
 
         def log_message(env: Any, status: int, category: bytes, message: bytes) -> None:
             # FMI 3's logger: (instanceEnvironment, status, category, message), no instance name
             # and no variadic formatting, so no native proxy: one callback per instance
             text = message.decode("utf-8", "replace") if message else ""
-            messages.append(f"[{STATUS_NAMES[status] if 0 <= status < 6 else status}] {text}")
+            messages.append(f"[{status_name(status)}] {text}")
 
         try:  # fmpy keeps the ctypes callback alive on the FMU3Slave; no event mode, no early return
             self._fmu.instantiate(visible=False, loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
                                   logMessage=log_message)
-        except Exception:
+        except Exception:  # fmpy's only signal of a NULL fmi3InstantiateCoSimulation is a bare Exception
+            self.freed = True
             raise FmiCallError(name, "fmi3InstantiateCoSimulation", 3, self.messages) from None
         self._instance = self._fmu.component
         functions = self._fmu._functions
@@ -180,6 +170,12 @@ class Instance3(InstanceBase):
         self._raw_get = {t: functions[f"fmi3Get{t}"] for t in _CTYPE}
         self._set_float64 = functions["fmi3SetFloat64"]
         self._get_float64 = functions["fmi3GetFloat64"]
+        if sink is not None:
+            self._do_step = traced(name, "fmi3DoStep", self._do_step, sink)
+            self._set_float64 = traced(name, "fmi3SetFloat64", self._set_float64, sink)
+            self._get_float64 = traced(name, "fmi3GetFloat64", self._get_float64, sink)
+            self._raw_set = {t: traced(name, f"fmi3Set{t}", f, sink) for t, f in self._raw_set.items()}
+            self._raw_get = {t: traced(name, f"fmi3Get{t}", f, sink) for t, f in self._raw_get.items()}
         self._event_handling = fmi3Boolean(False)
         self._terminate = fmi3Boolean(False)
         self._early_return = fmi3Boolean(False)
@@ -200,16 +196,11 @@ class Instance3(InstanceBase):
             tolerance, start, stop = [*args, *(None, 0.0, None)[len(args):]][:3]
             self._experiment = (tolerance, 0.0 if start is None else float(start), stop)
             return
-        try:
-            if function == "enterInitializationMode":
-                tolerance, start, stop = self._experiment
-                self._fmu.enterInitializationMode(tolerance=tolerance, startTime=start, stopTime=stop)
-            elif function == "exitInitializationMode":  # Co-Simulation without event mode: now in Step Mode
-                self._fmu.exitInitializationMode()
-            else:
-                getattr(self._fmu, function)(*args)
-        except Exception as error:
-            self.check(function, getattr(error, "status", 3))
+        if function == "enterInitializationMode":
+            tolerance, start, stop = self._experiment
+            self.fmpy_call(function, self._fmu.enterInitializationMode, tolerance, start, stop)
+        else:  # exitInitializationMode: Co-Simulation without event mode, so now in Step Mode
+            self.fmpy_call(function, getattr(self._fmu, function), *args)
 
     # -- hot path --------------------------------------------------------------------------
     def real_buffers(self, names: Sequence[str]) -> tuple[Any, Any, int]:
@@ -313,32 +304,25 @@ class Instance3(InstanceBase):
         is written by setting the whole array with that element changed."""
         var = self.interface.variables[name]
         kind = var.fmi_type
-        try:
-            setter = getattr(self._fmu, f"set{'Int64' if kind == 'Enumeration' else kind}")
-            if var.element is None:
-                setter([var.value_reference], [value])
-            else:
-                array = list(self._array_values(var.value_reference))
-                array[var.element] = value
-                setter([var.value_reference], array)
-                self._arrays[var.value_reference] = array
-        except Exception as error:
-            self.check(f"fmi3Set{kind}({name})", getattr(error, "status", 3))
+        setter = getattr(self._fmu, f"set{'Int64' if kind == 'Enumeration' else kind}")
+        function = f"fmi3Set{kind}({name})"
+        if var.element is None:
+            self.fmpy_call(function, setter, [var.value_reference], [value])
+        else:
+            array = list(self._array_values(var.value_reference))
+            array[var.element] = value
+            self.fmpy_call(function, setter, [var.value_reference], array)
+            self._arrays[var.value_reference] = array
 
     def get_value(self, name: str) -> Any:
         var = self.interface.variables[name]
         kind = var.fmi_type
         getter = getattr(self._fmu, f"get{'Int64' if kind == 'Enumeration' else kind}")
-        try:
-            if var.element is None:
-                return getter([var.value_reference])[0]
-            return getter([var.value_reference], nValues=self._sizes[var.value_reference])[var.element]
-        except Exception as error:
-            self.check(f"fmi3Get{kind}({name})", getattr(error, "status", 3))
-            raise
-
-    def free(self) -> None:
-        release(self)
+        function = f"fmi3Get{kind}({name})"
+        if var.element is None:
+            return self.fmpy_call(function, getter, [var.value_reference])[0]
+        return self.fmpy_call(function, getter, [var.value_reference],
+                              self._sizes[var.value_reference])[var.element]
 
 
 def _typed(fmi_type: str | None, start: Any) -> Any:

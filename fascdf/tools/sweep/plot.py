@@ -18,11 +18,12 @@ import csv
 import io
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
+from fascdf.files import atomic_write
+from fascdf.sim.figures import save_figure
 
 #: (label, {variable: value}) of the paper's two cases (Section 5, Table 1)
 PAPER_CASES = (
@@ -43,7 +44,7 @@ class Table:
     """A runs.csv, split into its column groups."""
 
     def __init__(self, path: Path) -> None:
-        from fascdf.sweep import read_table
+        from fascdf.tools.sweep.table import read_table
 
         if path.is_dir():
             path = path / "runs.csv"
@@ -106,14 +107,7 @@ def _edges(centres: list[float]) -> list[float]:
 
 
 def _save(fig: Any, target: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    target.parent.mkdir(parents=True, exist_ok=True)
-    temporary = target.parent / f".{target.name}.part.png"
-    fig.savefig(temporary)
-    plt.close(fig)
-    os.replace(temporary, target)
-    return target
+    return save_figure(fig, target)
 
 
 def paper_case_rows(table: Table) -> list[tuple[str, int, bool]]:
@@ -265,10 +259,9 @@ def plot_pareto(table: Table, folder: Path) -> list[Path]:
     swept = [table.column(n) for n in table.swept]
     for i in front:
         writer.writerow([run_ids[i], *[s[i] for s in swept], repr(x[i]), repr(y[i])])
-    from fascdf.results import atomic_write_bytes
 
     target = folder / "pareto.csv"
-    atomic_write_bytes(target, buffer.getvalue().encode())
+    atomic_write(target, buffer.getvalue())
     return written + [target]
 
 

@@ -29,8 +29,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from fascdf.build import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource, _atomic_write, \
-    _normalise_archive, source_digest
+from fascdf.files import atomic_write
+from fascdf.tools.build.archive import normalise_archive
+from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
+from fascdf.tools.build.pythonfmu2 import source_digest
 
 
 @dataclass(frozen=True)
@@ -116,8 +118,8 @@ def build_block3(block: Block3Source, out_dir: Path) -> Path:
         built = Path(done.stdout.strip().splitlines()[-1])
         if built.name != target.name:
             raise RuntimeError(f"pythonfmu3 built {built.name}, expected {target.name}")
-        _normalise_archive(built)
-        _atomic_write(target, built.read_bytes())
+        normalise_archive(built)
+        atomic_write(target, built.read_bytes())
     return target
 
 

@@ -7,13 +7,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fascdf.errors import UserError
-from fascdf.fmi import FmuInterface, Variable, read_interface
 import numpy as np
 
-from fascdf.indexes import IndexExpressionError, evaluate
-from fascdf.scenario import Component, Connection, Scenario, check_time_grid, split_reference
-from fascdf.schedule import Schedule, ScheduleError, build_schedule
+from fascdf.errors import UserError
+from fascdf.fmi.loader import read_interface
+from fascdf.fmi.model import FmuInterface, Variable
+from fascdf.sim.indexes import IndexExpressionError, evaluate
+from fascdf.sim.scenario import (
+    Component,
+    Connection,
+    Scenario,
+    check_time_grid,
+    split_reference,
+)
+from fascdf.sim.schedule import Schedule, ScheduleError, build_schedule
 
 SETTABLE = ("parameter", "input")
 

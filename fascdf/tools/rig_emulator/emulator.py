@@ -19,120 +19,31 @@ COMMAND for --drop-in; the CONFIG and STOP handshakes are spared, so that a run 
 and stop), --freeze-after (stop answering, stay alive), --die-after (exit). Every event is
 one line on stdout.
 
-Also runnable as `python -m fascdf.rig_emulator` (same options).
+Also runnable as `python -m fascdf.tools.rig_emulator` (same options).
 """
 from __future__ import annotations
 
-import argparse
 import heapq
-import math
 import random
 import select
 import signal
 import socket
 import sys
 import time
-from dataclasses import dataclass, fields
-from pathlib import Path
 from typing import Any, TextIO
 
-try:
-    from rig_fmu import protocol as p
-except ImportError:  # the installed fascdf maps only its listed packages; rig_fmu lives beside it
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from rig_fmu import protocol as p
-
 from fascdf.errors import UserError
-
-DEFAULT_PORT = 47800
-EXIT_DIED = 3      # exit code of an injected death (--die-after)
-IDLE, ARMED, RUNNING = "idle", "armed", "running"
-MAX_CATCH_UP_TICKS = 2000   # free-running: ticks integrated per loop pass at most
-
-
-@dataclass
-class EmulatorOptions:
-    host: str = "127.0.0.1"
-    port: int = DEFAULT_PORT
-    mode: str = "lockstep"
-    tick: float = 1e-4
-    publish_period: float = 2e-4
-    watchdog: float = 0.25
-    drop: float = 0.0
-    drop_in: float = 0.0
-    delay: float = 0.0
-    delay_probability: float = 1.0
-    duplicate: float = 0.0
-    reorder: float = 0.0
-    reorder_hold: float = 0.05
-    freeze_after: float | None = None
-    freeze_after_datagrams: int | None = None
-    die_after: float | None = None
-    die_after_datagrams: int | None = None
-    seed: int = 0
-    once: bool = False
-
-    def check(self) -> None:
-        where = "rig-emulator"
-        if self.mode not in p.MODES:
-            raise UserError(where, "--mode", f"{self.mode!r} is not a mode", "use lockstep or free")
-        if not 0 <= self.port <= 65535:
-            raise UserError(where, "--port", f"{self.port} is not a UDP port", "use 1..65535, or 0 for any free port")
-        for name in ("tick", "watchdog", "publish_period"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise UserError(where, f"--{name.replace('_', '-')}", f"must be > 0, got {value}")
-        if self.publish_period < self.tick * (1 - 1e-9):
-            raise UserError(where, "--publish-period", f"{self.publish_period} is shorter than the tick {self.tick}")
-        for name in ("drop", "drop_in", "delay_probability", "duplicate", "reorder"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise UserError(where, f"--{name.replace('_', '-')}", f"is a probability, got {value}", "give 0..1")
-        for name in ("delay", "reorder_hold", "freeze_after", "die_after"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0):
-                raise UserError(where, f"--{name.replace('_', '-')}", f"must be >= 0 seconds, got {value}")
-        for name in ("freeze_after_datagrams", "die_after_datagrams"):
-            value = getattr(self, name)
-            if value is not None and value < 0:
-                raise UserError(where, f"--{name.replace('_', '-')}", f"must be >= 0, got {value}")
-
-    def faults(self) -> str:
-        active = [f"{f.name}={getattr(self, f.name)}" for f in fields(self)
-                  if f.name in ("drop", "drop_in", "delay", "duplicate", "reorder", "freeze_after",
-                                "freeze_after_datagrams", "die_after", "die_after_datagrams")
-                  and getattr(self, f.name) not in (None, 0, 0.0)]
-        if self.delay and self.delay_probability < 1.0:
-            active.append(f"delay_probability={self.delay_probability}")
-        return ", ".join(active) or "none"
-
-
-def build_plant(values: dict[str, Any], tick: float):
-    """The emulated plant from a CONFIG's values: what the Manipulator FMU builds, max_substep = tick."""
-    from fascdf_common.manipulator import ManipulatorParameters
-    from plant_fmu.manipulator import BoundedDisturbance, ManipulatorPlant
-
-    q = values["q"]
-    W = [[values[f"W[{i},{j}]"] for j in range(1, q + 1)] for i in range(1, q + 1)]
-    S = [values[f"S[{j}]"] for j in range(1, q + 1)]
-    mu0 = [values[f"mu0[{j}]"] for j in range(1, q + 1)]
-    params = ManipulatorParameters(**{n: values[n] for n in ("a", "sigma", "M", "g", "l")})
-    d2 = BoundedDisturbance(values["d2_shape"], values["d2_amplitude"], values["d2_frequency"])
-    return ManipulatorPlant(params, values["y0"], values["y_dot0"], W, S, mu0, d2, tick, values["start_time"])
-
-
-def default_config() -> dict[str, Any]:
-    """The CONFIG values of the paper's plant (Section 5, the Manipulator FMU's defaults)."""
-    values: dict[str, Any] = {"a": 0.03, "sigma": 0.12, "M": 0.1, "g": 9.8, "l": 0.15, "y0": 0.5, "y_dot0": -0.2,
-                              "q": 2, "d2_shape": "triangle", "d2_amplitude": 2.0, "d2_frequency": 2.0,
-                              "start_time": 0.0}
-    for name in p.CONFIG_FIELDS:
-        values.setdefault(name, 0.0)
-    values.update({"W[1,2]": 1.0, "W[2,1]": -1.0, "S[2]": 1.0, "mu0[1]": 1.0, "mu0[2]": -1.0})
-    return values
-
-
-DEFAULT_CONFIG = default_config()
+from fascdf.tools.rig_emulator.options import (
+    ARMED,
+    DEFAULT_CONFIG,
+    EXIT_DIED,
+    IDLE,
+    MAX_CATCH_UP_TICKS,
+    RUNNING,
+    EmulatorOptions,
+    build_plant,
+)
+from rig_fmu import protocol as p
 
 
 class RigEmulator:
@@ -527,68 +438,3 @@ def _main_thread() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
-
-
-# -- command line ---------------------------------------------------------------------------------------
-def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
-    d = EmulatorOptions()
-    parser.add_argument("--host", default=d.host, help=f"address to listen on (default {d.host})")
-    parser.add_argument("--port", type=int, default=d.port, help=f"UDP port (default {d.port}; 0 = any free port, printed)")
-    parser.add_argument("--mode", choices=p.MODES, default=d.mode, help="lockstep (default) or free")
-    parser.add_argument("--tick", type=float, default=d.tick, help=f"internal tick = RK4 sub-step [s] (default {d.tick:g})")
-    parser.add_argument("--publish-period", type=float, default=d.publish_period,
-                        help=f"free: a STATE every this many s, rounded to ticks (default {d.publish_period:g})")
-    parser.add_argument("--watchdog", type=float, default=d.watchdog,
-                        help=f"zero the torque after this long without a command [s] (default {d.watchdog:g})")
-    faults = parser.add_argument_group("fault injection (outgoing STATE datagrams; --drop-in: incoming STEP/COMMAND)")
-    faults.add_argument("--drop", type=float, default=0.0, metavar="P", help="drop each datagram with probability P")
-    faults.add_argument("--drop-in", type=float, default=0.0, metavar="P", help="drop each incoming datagram with probability P")
-    faults.add_argument("--delay", type=float, default=0.0, metavar="S", help="delay datagrams by S seconds")
-    faults.add_argument("--delay-probability", type=float, default=1.0, metavar="P", help="... each with probability P (default 1)")
-    faults.add_argument("--duplicate", type=float, default=0.0, metavar="P", help="send each datagram twice with probability P")
-    faults.add_argument("--reorder", type=float, default=0.0, metavar="P",
-                        help="hold a datagram back and send it after the next one, with probability P")
-    faults.add_argument("--reorder-hold", type=float, default=d.reorder_hold, metavar="S",
-                        help=f"longest hold of a reordered datagram (default {d.reorder_hold:g} s)")
-    faults.add_argument("--freeze-after", type=float, default=None, metavar="S",
-                        help="stop answering (stay alive) S seconds after the first CONFIG")
-    faults.add_argument("--freeze-after-datagrams", type=int, default=None, metavar="N",
-                        help="stop answering after N datagrams received")
-    faults.add_argument("--die-after", type=float, default=None, metavar="S", help="exit S seconds after the first CONFIG")
-    faults.add_argument("--die-after-datagrams", type=int, default=None, metavar="N", help="exit after N datagrams received")
-    faults.add_argument("--seed", type=int, default=0, help="random seed of the fault injection (default 0)")
-    parser.add_argument("--once", action="store_true", help="exit after the first run's STOP")
-
-
-def options_from_args(args: argparse.Namespace) -> EmulatorOptions:
-    names = {f.name for f in fields(EmulatorOptions)}
-    return EmulatorOptions(**{k: v for k, v in vars(args).items() if k in names})
-
-
-def command_rig_emulator(args: argparse.Namespace) -> int:
-    emulator = RigEmulator(options_from_args(args))
-    emulator.bind()
-    return emulator.serve()
-
-
-def add_rig_commands(subparsers: Any) -> None:
-    """Add `rig-emulator` to fascdf's subcommands (cli.parser() calls this)."""
-    parser = subparsers.add_parser("rig-emulator", help="play a rig's real-time simulator for fmus/RigInterface.fmu",
-                                   description=__doc__.split("\n\n")[0])
-    add_emulator_arguments(parser)
-    parser.set_defaults(func=command_rig_emulator)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fascdf.rig_emulator", description=__doc__.split("\n\n")[0])
-    add_emulator_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return command_rig_emulator(args)
-    except UserError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -201,3 +201,14 @@ def check_time_grid(start: float, stop: float, step: float, where: str) -> int:
         raise UserError(where, "experiment.step", f"{stop - start} s is not a whole number of {step} s steps "
                         f"({steps:.6g})", "choose a step that divides stop_time - start_time")
     return count
+
+
+def resolve_scenario(text: str) -> Path:
+    """A path, or the name of a scenario in ./scenarios (paper_sim_d2 -> scenarios/paper_sim_d2.toml)."""
+    path = Path(text)
+    if path.is_file():
+        return path
+    for candidate in (Path("scenarios") / f"{text}.toml", Path("scenarios") / text, path.with_suffix(".toml")):
+        if candidate.is_file():
+            return candidate
+    return path

@@ -3,52 +3,25 @@ temporary name and renamed, so an interrupted run never leaves a complete-lookin
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fascdf.indexes import IndexExpressionError, evaluate, evaluate_array
-from fascdf.master import RunResult
-from fascdf.system import System
-
-
-def _publish(temporary: str, path: Path) -> None:
-    """Give the file the usual permissions (mkstemp makes it private), then rename."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(temporary, 0o666 & ~umask)
-    os.replace(temporary, path)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        _publish(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+from fascdf.files import atomic_write, atomic_writer
+from fascdf.sim.figures import save_figure
+from fascdf.sim.indexes import IndexExpressionError, evaluate, evaluate_array
+from fascdf.sim.master import RunResult
+from fascdf.sim.system import System
 
 
 def write_signals_csv(path: Path, result: RunResult) -> None:
     names = list(result.signals)
     table = np.column_stack([result.times] + [result.signals[n] for n in names]) if len(result.times) else \
         np.empty((0, 1 + len(names)))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(",".join(["time", *names]) + "\n")
-            np.savetxt(handle, table, delimiter=",", fmt="%.12g")
-        _publish(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_writer(path, "w") as handle:
+        handle.write(",".join(["time", *names]) + "\n")
+        np.savetxt(handle, table, delimiter=",", fmt="%.12g")
 
 
 def compute_indexes(system: System, result: RunResult) -> dict[str, float | None]:
@@ -95,7 +68,7 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
 
 
 def write_metrics(path: Path, document: dict[str, Any]) -> None:
-    atomic_write_bytes(path, (json.dumps(document, indent=2) + "\n").encode())
+    atomic_write(path, json.dumps(document, indent=2) + "\n")
 
 
 def write_figures(folder: Path, system: System, result: RunResult) -> list[Path]:
@@ -122,11 +95,5 @@ def write_figures(folder: Path, system: System, result: RunResult) -> list[Path]
         if len(spec["curves"]) > 1:
             ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
-        target = folder / spec["file"]
-        folder.mkdir(parents=True, exist_ok=True)
-        temporary = folder / f".{spec['file']}.part.png"
-        fig.savefig(temporary)
-        plt.close(fig)
-        os.replace(temporary, target)
-        written.append(target)
+        written.append(save_figure(fig, folder / spec["file"]))
     return written

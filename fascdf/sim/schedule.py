@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fascdf.fmi import FmuInterface
-from fascdf.scenario import Connection
+from fascdf.fmi.model import FmuInterface
+from fascdf.sim.scenario import Connection
 
 
 class ScheduleError(Exception):

@@ -19,8 +19,9 @@ from typing import Callable
 import numpy as np
 
 from fascdf.errors import SimulationError
-from fascdf.fmi import FmiCallError, Instance, open_instance
-from fascdf.system import System
+from fascdf.fmi.loader import open_instance
+from fascdf.fmi.status import FmiCallError, InstanceBase
+from fascdf.sim.system import System
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -41,7 +42,7 @@ class RunResult:
 class _Plan:
     """Per-component buffers for the hot loop."""
 
-    instance: Instance
+    instance: InstanceBase
     in_vrs: object
     in_values: object
     n_in: int
@@ -78,7 +79,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     samples = np.full((n_rows, len(record_slots)), np.nan)
     times = np.full(n_rows, np.nan)
     unpack_root = Path(tempfile.mkdtemp(prefix="fascdf_run_"))
-    instances: dict[str, Instance] = {}
+    instances: dict[str, InstanceBase] = {}
     plans: list[_Plan] = []
     steps_done = 0
     rows = 0
@@ -240,7 +241,7 @@ def _messages(failure: FmiCallError) -> str:
     return " ".join(text.split())[:400]
 
 
-def _initialise(system: System, instances: dict[str, Instance], slot_of: dict[tuple[str, str], int],
+def _initialise(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int],
                 current: list[float]) -> None:
     """Parameters, then initialisation mode in dependency order (get-after-set allowed there)."""
     start, stop = system.start_time, system.stop_time
@@ -281,7 +282,7 @@ def _initialise(system: System, instances: dict[str, Instance], slot_of: dict[tu
         raise SimulationError(failure.instance, "", start, f"{failure.function} failed ({_messages(failure)})") from None
 
 
-def _plans(system: System, instances: dict[str, Instance], slot_of: dict[tuple[str, str], int]) -> list[_Plan]:
+def _plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int]) -> list[_Plan]:
     plans = []
     for name in system.schedule.step_order:
         instance = instances[name]

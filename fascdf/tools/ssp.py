@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import atexit
 import io
-import shutil
 import json
+import shutil
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
-from fascdf.fmi import FmuInterface
-from fascdf.scenario import Component, Connection, Scenario
+from fascdf.files import atomic_write
+from fascdf.fmi.model import FmuInterface
+from fascdf.sim.scenario import Component, Connection, Scenario
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -85,7 +86,6 @@ def _parameter_set(name: str, values: dict[str, Any], interface: FmuInterface) -
 
 def export_ssp(system: Any, out_path: Path) -> Path:
     """Write the assembled system (fascdf.system.System) as an .ssp archive (atomically)."""
-    from fascdf.results import atomic_write_bytes
 
     scenario: Scenario = system.scenario
     interfaces: dict[str, FmuInterface] = system.interfaces
@@ -149,7 +149,7 @@ def export_ssp(system: Any, out_path: Path) -> Path:
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
             archive.writestr(info, files[name])
-    atomic_write_bytes(out_path, buffer.getvalue())
+    atomic_write(out_path, buffer.getvalue())
     return out_path
 
 

@@ -1,0 +1,162 @@
+"""FMI 2.0 Co-Simulation: the interface of an FMI 2 FMU and one instance, over fmpy.
+
+The hot calls (fmi2SetReal, fmi2DoStep, fmi2GetReal) go straight to the ctypes functions
+with preallocated arrays (fmpy's convenience wrappers allocate on every call); every status
+goes through `InstanceBase.check`.
+"""
+from __future__ import annotations
+
+import ctypes
+import itertools
+from pathlib import Path
+from typing import Any, Sequence
+
+from fascdf.files import file_sha256
+from fascdf.fmi.model import (
+    FmuInterface,
+    Variable,
+    complete_dependencies,
+    dependency_table,
+    optional_number,
+)
+from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
+from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
+
+
+def read_fmi2_interface(path: Path, md: Any) -> FmuInterface:
+    """The FmuInterface of an FMI 2.0 Co-Simulation FMU (md: fmpy's model description)."""
+    variables = {}
+    for v in md.modelVariables:
+        variables[v.name] = Variable(
+            name=v.name, value_reference=v.valueReference, type=v.type, causality=v.causality,
+            variability=v.variability, unit=v.unit or (v.declaredType.unit if v.declaredType else None),
+            start=v.start, description=v.description or "",
+            minimum=optional_number(v.min), maximum=optional_number(v.max))
+    outputs_deps = dependency_table(md.outputs, variables)
+    initial_deps = dependency_table(md.initialUnknowns, variables)
+    complete_dependencies(variables, outputs_deps, initial_deps)
+    experiment = md.defaultExperiment
+    step = optional_number(experiment.stepSize) if experiment is not None else None
+    return FmuInterface(path=path, model_name=md.modelName,
+                        model_identifier=md.coSimulation.modelIdentifier, fmi_version=md.fmiVersion,
+                        guid=md.guid, variables=variables, output_dependencies=outputs_deps,
+                        initial_dependencies=initial_deps, default_step=step,
+                        sha256=file_sha256(path), model_description=md)
+
+
+#: fmpy's native logger proxy (it formats the variadic message) keeps one logger for the
+#: whole process, so every instance gets the same function and is told apart by its
+#: componentEnvironment key.
+_LOG_SINKS: dict[int, list[str]] = {}
+_LOG_KEYS = itertools.count(1)
+_LOGGER: list[Any] = []
+
+
+def _logger_function() -> Any:
+    if not _LOGGER:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(env: Any, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+            text = message.decode("utf-8", "replace") if message else ""
+            sink = _LOG_SINKS.get(env if isinstance(env, int) else -1)
+            if sink is not None:
+                sink.append(f"[{status_name(status)}] {text}")
+
+        _LOGGER.append(fmi2CallbackLoggerTYPE(dispatch))
+    return _LOGGER[0]
+
+
+class Fmi2Instance(InstanceBase):
+    """One instantiated FMI 2 Co-Simulation FMU."""
+
+    def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
+        from fmpy import extract
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            addLoggerProxy,
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            free,
+        )
+
+        self.interface = interface
+        self.name = name
+        self.messages: list[str] = []
+        self.freed = False
+        self.worst_status = 0
+        self.unzip_dir = Path(extract(str(interface.path), unzipdir=str(unpack_root / name)))
+        sink = trace_sink()
+        self._fmu = load_library(name, "fmi2", lambda: FMU2Slave(
+            guid=interface.guid, unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=interface.model_identifier, instanceName=name,
+            fmiCallLogger=fmpy_logger(name, sink) if sink else None))
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = _logger_function()
+        self._log_key = next(_LOG_KEYS)
+        _LOG_SINKS[self._log_key] = self.messages
+        callbacks.componentEnvironment = self._log_key
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        self._callbacks = callbacks  # keep alive as long as the instance
+        try:
+            self._fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        except Exception:  # fmpy's only signal of a NULL fmi2Instantiate is a bare Exception
+            _LOG_SINKS.pop(self._log_key, None)
+            self.freed = True
+            raise FmiCallError(name, "fmi2Instantiate", 3, self.messages) from None
+        self._component = self._fmu.component
+        functions = self._fmu._functions
+        self._do_step = functions["fmi2DoStep"]
+        self._set_real = functions["fmi2SetReal"]
+        self._get_real = functions["fmi2GetReal"]
+        if sink is not None:
+            self._do_step = traced(name, "fmi2DoStep", self._do_step, sink)
+            self._set_real = traced(name, "fmi2SetReal", self._set_real, sink)
+            self._get_real = traced(name, "fmi2GetReal", self._get_real, sink)
+
+    def call(self, function: str, *args: Any) -> None:
+        """One of fmpy's FMU2Slave methods by name (setupExperiment, exitInitializationMode, ...)."""
+        self.fmpy_call(function, getattr(self._fmu, function), *args)
+
+    def real_buffers(self, names: Sequence[str]) -> tuple[Any, Any, int]:
+        """Preallocated (value references, values) ctypes arrays for a fixed set of Reals."""
+        n = len(names)
+        vrs = (ctypes.c_uint * n)(*self.vr(names))
+        values = (ctypes.c_double * n)()
+        return vrs, values, n
+
+    def set_reals(self, vrs: Any, values: Any, n: int) -> None:
+        if n:
+            status = self._set_real(self._component, vrs, n, values)
+            if status > 1:
+                self.check("fmi2SetReal", status)
+
+    def get_reals(self, vrs: Any, values: Any, n: int) -> None:
+        if n:
+            status = self._get_real(self._component, vrs, n, values)
+            if status > 1:
+                self.check("fmi2GetReal", status)
+
+    def do_step(self, time: float, step: float) -> None:
+        status = self._do_step(self._component, time, step, 1)
+        if status > 1:
+            self.check("fmi2DoStep", status)
+
+    def _accessor(self, prefix: str, var: Variable) -> Any:
+        kind = "Integer" if var.type == "Enumeration" else var.type
+        return getattr(self._fmu, f"{prefix}{kind}")
+
+    def set_value(self, name: str, value: Any) -> None:
+        """Set one parameter or input by name, with the variable's own type."""
+        var = self.interface.variables[name]
+        self.fmpy_call(f"fmi2Set{var.type}({name})", self._accessor("set", var), [var.value_reference], [value])
+
+    def get_value(self, name: str) -> Any:
+        var = self.interface.variables[name]
+        return self.fmpy_call(f"fmi2Get{var.type}({name})", self._accessor("get", var), [var.value_reference])[0]
+
+    def _on_freed(self) -> None:
+        _LOG_SINKS.pop(self._log_key, None)

@@ -1,0 +1,1 @@
+"""Tools on top of the simulation core: FMU builds, SSP, sweeps, the rig emulator."""

@@ -1,0 +1,5 @@
+import sys
+
+from fascdf.tools.rig_emulator.cli import main
+
+sys.exit(main())
