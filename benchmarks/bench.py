@@ -42,8 +42,9 @@ import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from fascdf.files import atomic_write
 
@@ -141,10 +142,10 @@ def scenario_indexes() -> dict[str, str]:
 
 def preload() -> None:
     """Imports every row needs anyway (the FMUs' own imports of numpy/scipy hit sys.modules)."""
-    import numpy  # noqa: F401
-    import scipy.linalg  # noqa: F401
     import fmpy  # noqa: F401
     import fmpy.fmi2  # noqa: F401
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
 
 
 # --------------------------------------------------------------------------------------

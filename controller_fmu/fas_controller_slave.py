@@ -4,9 +4,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from controller_fmu.fas_controller import FasControlLaw, Reference
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
 from fascdf_common.manipulator_interface import physical_parameters, read_physical_parameters
-from controller_fmu.fas_controller import FasControlLaw, Reference
 
 OUTPUTS = ("u", "beta", "y_d", "y_d_dot", "y_d_ddot")
 

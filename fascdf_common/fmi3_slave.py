@@ -33,8 +33,9 @@ import os
 import re
 import types
 import uuid
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Iterable, Mapping
+from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu3 import DefaultExperiment, Fmi3Slave, Fmi3StepResult
@@ -42,7 +43,13 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variabi
 from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariable, String
 
 from fascdf_common.fmi_slave import (
-    _BASE_UNITS, BlockSlave, ParameterError, VariableSpec, check_dependency_tables, expand_dependencies)
+    _BASE_UNITS,
+    BlockSlave,
+    ParameterError,
+    VariableSpec,
+    check_dependency_tables,
+    expand_dependencies,
+)
 
 __all__ = ["ArraySpec", "BlockSlave3", "ParameterError", "VariableSpec", "block_variables", "group_arrays"]
 

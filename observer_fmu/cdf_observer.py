@@ -17,8 +17,8 @@ forcing phi_bar(y) + L y + E eta(y) u, which is what a sampled observer sees.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy.linalg import expm

@@ -6,7 +6,12 @@ from typing import Any
 
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec, array_names
 from fascdf_common.manipulator_interface import (
-    Q_MAX, disturbance_model_parameters, physical_parameters, read_disturbance_order, read_physical_parameters)
+    Q_MAX,
+    disturbance_model_parameters,
+    physical_parameters,
+    read_disturbance_order,
+    read_physical_parameters,
+)
 from observer_fmu.cdf_observer import INPUT_HOLDS, ManipulatorObserver, ObserverDesignError, design_observer
 
 N_MAX = 2 + Q_MAX

@@ -14,8 +14,8 @@ computed from an integer count (start + k * dt), never accumulated.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm

@@ -6,9 +6,14 @@ from typing import Any
 
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
 from fascdf_common.manipulator_interface import (
-    disturbance_model_parameters, initial_plant_outputs, physical_parameters, read_disturbance_order,
-    read_physical_parameters)
+    disturbance_model_parameters,
+    initial_plant_outputs,
+    physical_parameters,
+    read_disturbance_order,
+    read_physical_parameters,
+)
 from plant_fmu.manipulator import D2_SHAPES, DEFAULT_MAX_SUBSTEP, BoundedDisturbance, ManipulatorPlant
+
 
 class Manipulator(BlockSlave):
     """Single-link manipulator (30) with d1 from the exosystem (16) and a bounded d2."""

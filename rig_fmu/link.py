@@ -22,8 +22,8 @@ from __future__ import annotations
 import select
 import socket
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from rig_fmu import protocol as p
 

@@ -28,7 +28,8 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 MAGIC = b"FRIG"
 VERSION = 1

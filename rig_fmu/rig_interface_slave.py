@@ -20,11 +20,16 @@ import math
 import weakref
 from typing import Any
 
+from pythonfmu.enums import Fmi2Status
+
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
 from fascdf_common.manipulator_interface import (
-    disturbance_model_parameters, initial_plant_outputs, physical_parameters, read_disturbance_order,
-    read_physical_parameters)
-from pythonfmu.enums import Fmi2Status
+    disturbance_model_parameters,
+    initial_plant_outputs,
+    physical_parameters,
+    read_disturbance_order,
+    read_physical_parameters,
+)
 from rig_fmu import protocol
 from rig_fmu.link import RigError, RigLink
 

@@ -11,9 +11,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from test_master import scenario_copy
 
 from fascdf.cli import main
-from test_master import scenario_copy
 
 
 @pytest.fixture()

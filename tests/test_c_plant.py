@@ -19,9 +19,10 @@ import textwrap
 import uuid
 import zipfile
 from collections import defaultdict
+from collections.abc import Iterable
 from ctypes import byref
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import pytest

@@ -29,8 +29,8 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fascdf.fmi.fmi2 import Fmi2Instance
-from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.fmi.fmi3 import Fmi3Instance
+from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario

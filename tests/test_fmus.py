@@ -42,7 +42,8 @@ from fmpy.logging import addLoggerProxy
 from fmpy.validation import validate_fmu
 
 # The pure numerical cores, imported from the working tree before any FMU is loaded.
-from controller_fmu.fas_controller import FasControlLaw as CoreController, Reference
+from controller_fmu.fas_controller import FasControlLaw as CoreController
+from controller_fmu.fas_controller import Reference
 from fascdf_common.manipulator import ManipulatorParameters
 from observer_fmu.cdf_observer import ManipulatorObserver, design_observer
 from plant_fmu.manipulator import BoundedDisturbance, ManipulatorPlant

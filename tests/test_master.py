@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import monolithic_reference as reference
 import numpy as np
 import pytest
 
-import monolithic_reference as reference
 from fascdf.cli import main
 from fascdf.sim.master import RunResult, run_system
 from fascdf.sim.results import compute_indexes

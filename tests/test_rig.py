@@ -29,17 +29,18 @@ if str(PROJECT_ROOT) not in sys.path:  # rig_fmu is not (yet) among the installe
     sys.path.insert(0, str(PROJECT_ROOT))
 
 # the working tree's modules, imported before any FMU is loaded
-from rig_fmu import protocol as p  # noqa: E402
-from rig_fmu.link import RigLink  # noqa: E402
-from fascdf.tools.build.blocks import BlockSource
-from fascdf.tools.build.pythonfmu2 import build_block
+from test_master import scenario_copy  # noqa: E402
+
 from fascdf.sim.master import RunResult, run_system
 from fascdf.sim.results import compute_indexes, metrics_document, write_metrics
-from fascdf.tools.rig_emulator.cli import add_rig_commands
-from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import System, assemble, swap_problems
-from test_master import scenario_copy  # noqa: E402
+from fascdf.tools.build.blocks import BlockSource
+from fascdf.tools.build.pythonfmu2 import build_block
+from fascdf.tools.rig_emulator.cli import add_rig_commands
+from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
+from rig_fmu import protocol as p  # noqa: E402
+from rig_fmu.link import RigLink  # noqa: E402
 
 RIG_BLOCK = BlockSource("RigInterface", "rig_fmu", "rig_interface_slave.py")
 FMU_NAMES = ("Manipulator", "CdfObserver", "FasController")
@@ -82,7 +83,7 @@ class Emulator:
         self.process: subprocess.Popen | None = None
         self.port = 0
 
-    def __enter__(self) -> "Emulator":
+    def __enter__(self) -> Emulator:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "fascdf.tools.rig_emulator", "--port", "0", *self.args],
             cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

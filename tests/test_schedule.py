@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy_blocks import build_toy_fmus
 
 from fascdf.cli import main
 from fascdf.sim.master import run_system
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import assemble
-from toy_blocks import build_toy_fmus
 
 
 @pytest.fixture(scope="module")

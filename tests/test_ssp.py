@@ -10,14 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_master import INDEX_KEYS, scenario_copy
 
 from fascdf.cli import main
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
-from fascdf.tools.ssp import load_ssp
 from fascdf.sim.system import assemble
-from test_master import INDEX_KEYS, scenario_copy
+from fascdf.tools.ssp import load_ssp
 
 STOP, STEP = 2.0, 1e-4
 LIBCOSIM_SCRIPT = r'''

@@ -17,18 +17,18 @@ import time
 from pathlib import Path
 
 import pytest
+from test_master import scenario_copy
 
 from fascdf.errors import UserError
 from fascdf.files import file_sha256
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import assemble
 from fascdf.tools.sweep.cli import add_sweep_commands
 from fascdf.tools.sweep.plan import SweepSpec, draw_sample, parse_dist, parse_grid, plan_runs, sample_seeds
 from fascdf.tools.sweep.runner import run_sweep
 from fascdf.tools.sweep.table import read_table
-from fascdf.sim.system import assemble
-from test_master import scenario_copy
 
 GRID = ["--grid", "observer.alpha=1.5,2,3", "--grid", "controller.r=10,12"]
 SHORT = ["--stop-time", "0.5"]

@@ -6,14 +6,14 @@ import math
 from pathlib import Path
 
 import pytest
+from test_master import scenario_copy
+from toy_blocks import build_toy_fmus
 
 from fascdf.cli import main
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import assemble
-from test_master import scenario_copy
-from toy_blocks import build_toy_fmus
 
 RAD_PER_DEG = math.pi / 180.0
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from fascdf.files import file_sha256
 from fascdf.fmi.model import (

@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from fascdf.errors import UserError
 from fascdf.files import file_sha256

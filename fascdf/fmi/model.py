@@ -1,9 +1,10 @@
 """The version-neutral view of an FMU that the master works with (FMI 2.0 and 3.0)."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 
 @dataclass(frozen=True)

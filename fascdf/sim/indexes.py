@@ -9,7 +9,7 @@ rmse, mean, sum, max, min, abs, sqrt. Samples are those at t_i = t0 + i dt, i = 
 from __future__ import annotations
 
 import ast
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 

@@ -12,9 +12,9 @@ import signal
 import tempfile
 import threading
 import time as clock
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 

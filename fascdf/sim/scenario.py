@@ -1,6 +1,13 @@
 """Scenario files (TOML): components, parameters, wiring, experiment, recording, indexes.
 
-A scenario is data. Example (scenarios/paper_sim_d2.toml):
+A scenario is data. A case file can extend a base and give only what differs:
+
+    extends = "paper_sim_d2.toml"
+    name = "paper_exp_case2"
+    [components.observer.parameters]
+    alpha = 1.5
+
+Example (scenarios/paper_sim_d2.toml):
 
     [experiment]
     start_time = 0.0
@@ -94,8 +101,27 @@ def _number(table: dict[str, Any], key: str, where: str, section: str) -> float:
     return value
 
 
-def load_scenario(path: Path) -> Scenario:
-    """Parse and check a scenario file. Every problem is a UserError naming the field."""
+#: Keys a scenario never takes from the one it extends: each file names and describes itself.
+NOT_INHERITED = ("name", "description")
+
+
+def merge_tables(base: dict[str, Any], case: dict[str, Any]) -> dict[str, Any]:
+    """`case` over `base`: tables merge key by key (recursively); anything else, arrays
+    included (connections, figures), is replaced whole."""
+    merged = dict(base)
+    for key, value in case.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge_tables(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def read_scenario_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The TOML table of a scenario with its `extends` chain applied.
+
+    `extends = "paper_sim_d2.toml"` names the base scenario (relative to this file); the
+    FMU paths of every file are resolved relative to the file that gives them."""
     where = str(path)
     if not path.is_file():
         raise UserError(where, "", "scenario file does not exist", "check the path")
@@ -103,10 +129,40 @@ def load_scenario(path: Path) -> Scenario:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
         raise UserError(where, "", f"not valid TOML ({error})", "fix the syntax") from None
+    components = data.get("components")
+    if isinstance(components, dict):
+        for table in components.values():
+            if isinstance(table, dict) and isinstance(table.get("fmu"), str):
+                table["fmu"] = str((path.parent / table["fmu"]).resolve())
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    if not isinstance(base_name, str) or not base_name.strip():
+        raise UserError(where, "extends", f"must be the file name of a scenario, got {base_name!r}",
+                        'e.g. extends = "paper_sim_d2.toml"')
+    base_path = (path.parent / base_name).resolve()
+    if base_path in (*chain, path.resolve()):
+        cycle = " -> ".join(p.name for p in (*chain, path.resolve(), base_path))
+        raise UserError(where, "extends", f"scenarios extend each other in a cycle ({cycle})",
+                        "let the base scenario extend nothing")
+    if not base_path.is_file():
+        raise UserError(where, "extends", f"the base scenario {base_path} does not exist",
+                        "give a path relative to this scenario file")
+    base = read_scenario_table(base_path, (*chain, path.resolve()))
+    for key in NOT_INHERITED:
+        base.pop(key, None)
+    return merge_tables(base, data)
+
+
+def load_scenario(path: Path) -> Scenario:
+    """Parse and check a scenario file (with the scenario it extends). Every problem is a
+    UserError naming the field."""
+    where = str(path)
+    data = read_scenario_table(path)
     known = {"name", "description", "experiment", "components", "connections", "record", "indexes", "figures"}
     for key in data:
         if key not in known:
-            raise UserError(where, key, "unknown section", f"use one of {', '.join(sorted(known))}")
+            raise UserError(where, key, "unknown section", f"use one of {', '.join(sorted(known | {'extends'}))}")
     experiment = _require(data, "experiment", dict, where, "experiment")
     start = _number(experiment, "start_time", where, "experiment") if "start_time" in experiment else 0.0
     stop = _number(experiment, "stop_time", where, "experiment")

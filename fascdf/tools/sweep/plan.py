@@ -4,9 +4,10 @@ from __future__ import annotations
 import itertools
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from fascdf.errors import UserError
 from fascdf.tools.sweep.constants import DIST_KINDS

@@ -9,8 +9,9 @@ import tempfile
 import threading
 import time as clock
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from fascdf.files import atomic_write
 from fascdf.tools.sweep.constants import PROTECTED_MODULES
