@@ -253,7 +253,8 @@ def build_container(fmu_dir: Path, stop_time: float, work: Path, outputs: list[s
 
 
 TRIVIAL_SLAVE = '''
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 INPUTS = [f"i{k}" for k in range(1, 4)]
 OUTPUTS = [f"o{k}" for k in range(1, 9)]
@@ -264,9 +265,10 @@ class BenchNull(BlockSlave):
 
     output_dependencies = {name: () for name in OUTPUTS}
 
-    def __init__(self, **kwargs):
-        super().__init__([*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
-                          *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)], **kwargs)
+    @classmethod
+    def variables(cls):
+        return [*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
+                *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)]
 
     def do_step(self, current_time, step_size):
         return True
@@ -477,7 +479,7 @@ def _timed(function: Callable[[], None], prepare: Callable[[], Any] | None = Non
 def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
     """Block numerics and the slave wrappers, both in Python without FMI, over the inputs
     the blocks see in the real run (collected from the monolithic loop)."""
-    from fascdf_common.fmi_slave import BlockSlave
+    from fascdf_common.fmi2_slave import BlockSlave
 
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step)
     h, n = system.step, system.steps

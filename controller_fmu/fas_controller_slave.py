@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 from controller_fmu.fas_controller import FasControlLaw, Reference
-from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
+from fascdf_common.block_glue import ParameterError, VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 from fascdf_common.manipulator_interface import physical_parameters, read_physical_parameters
 
 OUTPUTS = ("u", "beta", "y_d", "y_d_dot", "y_d_ddot")
@@ -27,8 +27,9 @@ class FasController(BlockSlave):
         "beta": ("y", "ref_*"), "y_d": ("ref_*",), "y_d_dot": ("ref_*",), "y_d_ddot": ("ref_*",),
     }
 
-    def __init__(self, **kwargs: Any) -> None:
-        variables = [
+    @classmethod
+    def variables(cls) -> list[VariableSpec]:
+        return [
             VariableSpec("y", "input", 0.0, "Measured link angle", "rad"),
             VariableSpec("z2_hat", "input", 0.0, "Observer estimate of z2 = y' + (sigma/a) y", "rad/s"),
             VariableSpec("d1_hat", "input", 0.0, "Observer estimate of d1", "rad/s2"),
@@ -42,7 +43,8 @@ class FasController(BlockSlave):
             VariableSpec("ref_amplitude", "parameter", 1.5, "Amplitude A of the reference filter input", "rad"),
             VariableSpec("ref_omega", "parameter", 0.6, "Frequency w of the reference filter input", "rad/s"),
         ]
-        super().__init__(variables, **kwargs)
+
+    def init_state(self) -> None:
         self.law: FasControlLaw | None = None
         self.start_time = 0.0
 

@@ -1,25 +1,23 @@
-"""FMI 3 glue shared by the fascdf blocks (pythonfmu3), written once (bundled identically in each FMU).
+"""FMI 3 side of the fascdf FMU glue (pythonfmu3), bundled identically in each FMU.
 
-The FMI 3 version of a block is its FMI 2 block (a `fascdf_common.fmi_slave.BlockSlave`
-subclass) seen through this glue: the variable list (`VariableSpec`s, taken from one
-instance of the FMI 2 class), the true input-output structure (`output_dependencies`,
-`initial_dependencies`, patterns like "W[*]" included), the description and the numerics
-all come from the FMI 2 class. Every function the FMI 2 block defines (configure,
-on_initialization_input, ...; its do_step becomes `block_step`) and every BlockSlave
-helper and lifecycle method that is not FMI 2 I/O (real, matrix, inputs_finite,
-enter/exit_initialization_mode, fail, ...) is bound to the FMI 3 class unchanged, so both
-FMI versions declare the same variables and compute the same numbers by the same code.
+The FMI 3 version of a block is made by one factory, `fmi3_block(Fmi2Block)`: the block's
+variables (`variables()`), structure, array descriptions and numerics (every function the
+FMI 2 block class defines: configure, on_initialization_input, init_state, ...; its
+do_step becomes `block_step`) are the FMI 2 block's, and the lifecycle is block_glue's
+BlockBehaviour in both versions, so both declare the same variables and compute the same
+numbers by the same code. `fascdf build --fmi 3` writes the one-line slave script that
+calls the factory.
 
 Values live in one dict, `self.values`, keyed by the FMI 2 names (array elements in the
-bracket form `W[1,2]`), exactly as in the FMI 2 glue, so the FMI 2 numerics run unchanged.
-In the model description a complete run of element specs `B[1..n]` / `B[1..n,1..m]` (same
-causality, Real, same unit) becomes ONE FMI 3 Float64 array `B` with `<Dimension>`s whose
-getter/setter read and write the elements in row-major order (the FMI 3 serialisation).
+bracket form `W[1,2]`), exactly as in the FMI 2 glue. In the model description a complete
+run of element specs `B[1..n]` / `B[1..n,1..m]` (same causality, Real, same unit) becomes
+ONE FMI 3 Float64 array `B` with `<Dimension>`s whose getter/setter read and write the
+elements in row-major order (the FMI 3 serialisation).
 
 What this adds to pythonfmu3's model description: units and `UnitDefinitions`, a
 `DefaultExperiment` (0 .. 30 s, 1e-4 s), the independent variable `time`, a complete
 `ModelStructure` (`Output`/`InitialUnknown` with `dependencies` as value references), a
-reproducible `instantiationToken` (from FASCDF_BUILD_DIGEST) and no generation date.
+reproducible `instantiationToken` and no generation date.
 
 pythonfmu3 0.3.4 does not pass fmi3EnterInitializationMode's startTime to Python (its C++
 wrapper drops it): the blocks initialise for t = 0. If the first fmi3DoStep starts
@@ -28,11 +26,8 @@ is logged; values read in initialisation mode were then computed for t = 0.
 """
 from __future__ import annotations
 
-import itertools
-import os
 import re
 import types
-import uuid
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -42,16 +37,16 @@ from pythonfmu3 import DefaultExperiment, Fmi3Slave, Fmi3StepResult
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variability
 from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariable, String
 
-from fascdf_common.fmi_slave import (
-    _BASE_UNITS,
-    BlockSlave,
-    ParameterError,
+from fascdf_common.block_glue import (
+    BlockBehaviour,
     VariableSpec,
-    check_dependency_tables,
-    expand_dependencies,
+    array_names,
+    build_guid,
+    insert_after_cosimulation,
+    model_structure,
+    unit_definitions,
 )
-
-__all__ = ["ArraySpec", "BlockSlave3", "ParameterError", "VariableSpec", "block_variables", "group_arrays"]
+from fascdf_common.fmi2_slave import PAPER_EXPERIMENT, BlockSlave
 
 _CAUSALITY = {
     "parameter": Fmi3Causality.parameter,
@@ -87,13 +82,7 @@ class ArraySpec:
         return tuple(e.name for e in self.elements)
 
 
-def element_names(base: str, shape: tuple[int, ...]) -> list[str]:
-    """Row-major 1-based element names: element_names("W", (2, 2)) -> W[1,1], W[1,2], W[2,1], W[2,2]."""
-    return [f"{base}[{','.join(map(str, index))}]"
-            for index in itertools.product(*(range(1, n + 1) for n in shape))]
-
-
-def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str] = {}) -> list[VariableSpec | ArraySpec]:  # noqa: B006
+def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str]) -> list[VariableSpec | ArraySpec]:
     """Fold each complete, consecutive run of Real element specs B[...] into one ArraySpec.
 
     A run qualifies if its names are exactly element_names(B, shape) in order, and all its
@@ -123,7 +112,7 @@ def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str] 
         shape = tuple(max(index[d] for index in indices) for d in range(rank)) \
             if all(len(index) == rank for index in indices) else ()
         first = run[0]
-        if (shape and [s.name for s in run] == element_names(base, shape)
+        if (shape and [s.name for s in run] == array_names(base, shape)
                 and all(s.kind is float and s.causality == first.causality and s.unit == first.unit for s in run)):
             out.append(ArraySpec(base, shape, tuple(run), descriptions.get(base, first.description.split(",")[0])))
         else:
@@ -132,44 +121,11 @@ def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str] 
     return out
 
 
-_BLOCK_VARIABLES: dict[type, tuple[VariableSpec, ...]] = {}
+class BlockSlave3(BlockBehaviour, Fmi3Slave):
+    """Base of the fascdf FMI 3 FMU classes; a block's FMI 3 class is `fmi3_block(Fmi2Block)`."""
 
-
-def block_variables(block: type[BlockSlave]) -> tuple[VariableSpec, ...]:
-    """The VariableSpecs an FMI 2 block declares, in its order (taken from one instance of it)."""
-    specs = _BLOCK_VARIABLES.get(block)
-    if specs is None:
-        specs = _BLOCK_VARIABLES[block] = tuple(block(instance_name="fascdf-fmi3-variables").specs.values())
-    return specs
-
-
-class BlockSlave3(Fmi3Slave):
-    """Base of the fascdf FMI 3 FMU classes: an FMI 2 block's variables, structure and numerics.
-
-    A subclass sets `fmi2_block`; the block's own functions are then bound to it (its
-    do_step as `block_step`, which returns True/False), unless the subclass defines them.
-    Its __init__ sets the instance attributes the FMI 2 __init__ sets. The class line must
-    name Fmi3Slave for pythonfmu3's loader: `class Manipulator(BlockSlave3, Fmi3Slave):`.
-    """
-
-    #: the FMI 2 block (fascdf_common.fmi_slave.BlockSlave subclass) this FMU is the FMI 3 version of.
+    #: the FMI 2 block (a fascdf_common.fmi2_slave.BlockSlave subclass) this class is the FMI 3 version of.
     fmi2_block: ClassVar[type[BlockSlave]]
-    #: array name -> description (default: the first element's description up to its first comma).
-    array_descriptions: ClassVar[Mapping[str, str]] = {}
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        block = cls.__dict__.get("fmi2_block")
-        if block is None:
-            return
-        mro = block.__mro__
-        for klass in reversed(mro[:mro.index(BlockSlave)]):  # the block and its bases below BlockSlave
-            for name, member in vars(klass).items():
-                if name.startswith("__") or not isinstance(member, _BORROWABLE) or name in _FMI2_IO:
-                    continue
-                target = "block_step" if name == "do_step" else name
-                if target not in cls.__dict__:
-                    setattr(cls, target, member)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -177,9 +133,7 @@ class BlockSlave3(Fmi3Slave):
         # pythonfmu3 reads these from the instance (its __init__ sets them to None)
         self.author = getattr(block, "author", None)
         self.description = getattr(block, "description", None)
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=30.0, step_size=1e-4)
-        self.output_dependencies: Mapping[str, tuple[str, ...]] = block.output_dependencies
-        self.initial_dependencies: Mapping[str, tuple[str, ...]] = block.initial_dependencies
+        self.default_experiment = DefaultExperiment(**PAPER_EXPERIMENT)
         self.specs: dict[str, VariableSpec] = {}
         self.arrays: dict[str, ArraySpec] = {}
         self.values: dict[str, Any] = {_TIME: 0.0}
@@ -189,11 +143,12 @@ class BlockSlave3(Fmi3Slave):
         self._register(Float64(_TIME, causality=Fmi3Causality.independent,
                                variability=Fmi3Variability.continuous, description="Simulation time",
                                unit="s", getter=self._getter_for(_TIME)), settable=False)
-        for item in group_arrays(block_variables(block), type(self).array_descriptions):
+        for item in group_arrays(self.variables(), self.array_descriptions):
             if isinstance(item, ArraySpec):
                 self._declare_array(item)
             else:
                 self._declare(item)
+        self.init_state()
 
     # -- declaration ------------------------------------------------------------------
     @staticmethod
@@ -305,14 +260,10 @@ class BlockSlave3(Fmi3Slave):
                     return
         super().set_float64(vrs, values)  # through the setters (which update the outputs in initialisation)
 
-    # -- lifecycle (the rest: BlockSlave's own functions, bound below the class) ------------
+    # -- lifecycle (the rest is block_glue's BlockBehaviour and the block's own functions) ----
     def block_step(self, current_time: float, step_size: float) -> bool:
         """The FMI 2 block's do_step: advance, publish the outputs, False on failure."""
         return True
-
-    def setup_experiment(self, start_time: float, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
-        """The FMI 2 block's, if it has one (called by the glue, never by pythonfmu3 0.3.4)."""
 
     def do_step(self, current_time: float, step_size: float) -> Fmi3StepResult:
         if not self._stepped:
@@ -334,14 +285,16 @@ class BlockSlave3(Fmi3Slave):
         """pythonfmu3's log; FMI 2 status codes (the borrowed FMI 2 code logs with Fmi2Status) map 1:1."""
         super().log(msg, Fmi3Status(int(status)), category, debug)
 
+    def log_error(self, message: str) -> None:
+        self.log(message, Fmi3Status.error)
+
     # -- model description ------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] = {}) -> Element:  # noqa: B006 (pythonfmu3's signature)
-        # Reproducible builds: the token follows the bundled sources (build_fmi3 sets the
-        # digest), the generation date is omitted.
-        digest = os.environ.get("FASCDF_BUILD_DIGEST")
-        if digest:
-            self.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"fascdf-fmi3:{self.modelName}:{digest}")
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        # Reproducible builds: the token follows the bundled sources, the generation date is omitted.
+        token = build_guid("fascdf-fmi3", self.modelName)
+        if token:
+            self.guid = token
+        root = super().to_xml({} if model_options is None else model_options)
         root.attrib.pop("generationDateAndTime", None)
         self._exact_float_starts(root)
         self._add_units(root)
@@ -357,51 +310,31 @@ class BlockSlave3(Fmi3Slave):
                 element.set("start", " ".join(repr(float(v)) for v in self.get_float64([vr])))
 
     def _add_units(self, root: Element) -> None:
-        used = sorted({s.unit for s in self.specs.values() if s.unit} | {"s"})  # "s": time
-        unknown = [u for u in used if u not in _BASE_UNITS]
-        if unknown:
-            raise ValueError(f"no UnitDefinition for {unknown}")
         old = root.find("UnitDefinitions")
         if old is not None:
             root.remove(old)
-        unit_definitions = Element("UnitDefinitions")
-        for unit in used:
-            unit_element = SubElement(unit_definitions, "Unit", name=unit)
-            SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in _BASE_UNITS[unit].items()})
-        children = list(root)
-        position = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
-        root.insert(position, unit_definitions)
+        insert_after_cosimulation(root, unit_definitions({s.unit for s in self.specs.values() if s.unit} | {"s"}))
 
     def _write_model_structure(self, root: Element) -> None:
         vr_of: dict[str, int] = {}   # every value key (scalar name or array element) -> value reference
         for vr, variable in self.vars.items():
             for key in self._keys_of(variable):
                 vr_of[key] = vr
-        names = list(self.specs)     # FMI 2 order
-        inputs = [n for n in names if self.specs[n].causality == "input"]
-        knowns = [n for n in names if self.specs[n].causality in ("input", "parameter")]
+        outputs, initial = model_structure(self.specs, self.output_dependencies, self.initial_dependencies)
 
-        expand = expand_dependencies  # the FMI 2 glue's patterns: only * is special
-        check_dependency_tables(self.specs, self.output_dependencies, self.initial_dependencies)
+        def unknown(vr: int, variable: ModelVariable, table: dict[str, list[str]]) -> dict[str, str]:
+            deps = {vr_of[d] for key in self._keys_of(variable) for d in table[key]}
+            return {"valueReference": str(vr), "dependencies": " ".join(str(v) for v in sorted(deps))}
 
-        def dependency_list(deps: Iterable[str]) -> dict[str, str]:
-            return {"dependencies": " ".join(str(vr) for vr in sorted({vr_of[d] for d in deps}))}
-
-        old = root.find("ModelStructure")
-        root.remove(old)
+        root.remove(root.find("ModelStructure"))
         structure = SubElement(root, "ModelStructure")
         ordered = sorted(self.vars.items())
         for vr, variable in ordered:
             if variable.causality == Fmi3Causality.output:
-                deps = [d for key in self._keys_of(variable)
-                        for d in expand(self.output_dependencies.get(key, ()), inputs, key)]
-                SubElement(structure, "Output", {"valueReference": str(vr), **dependency_list(deps)})
+                SubElement(structure, "Output", unknown(vr, variable, outputs))
         for vr, variable in ordered:
             if variable.causality in (Fmi3Causality.output, Fmi3Causality.calculatedParameter):
-                deps = [d for key in self._keys_of(variable)
-                        for d in expand(self.initial_dependencies.get(key, self.output_dependencies.get(key, ())),
-                                        knowns, key)]
-                SubElement(structure, "InitialUnknown", {"valueReference": str(vr), **dependency_list(deps)})
+                SubElement(structure, "InitialUnknown", unknown(vr, variable, initial))
 
     def _keys_of(self, variable: ModelVariable) -> tuple[str, ...]:
         """The value keys a variable serialises: its name, or an array's element names."""
@@ -409,19 +342,25 @@ class BlockSlave3(Fmi3Slave):
         return array.element_names if array is not None else (variable.name,)
 
 
-#: what is bound from the FMI 2 classes
+#: what the factory takes from an FMI 2 block class: its functions and class-level descriptors
 _BORROWABLE = (types.FunctionType, property, staticmethod, classmethod)
-#: FMI 2 I/O (pythonfmu's variable types, value access, XML, logging): never bound, BlockSlave3
-#: has its own.
-_FMI2_IO = {"_declare", "_names_by_type",
-            "get_real", "set_real", "get_integer", "set_integer", "get_boolean", "set_boolean",
-            "get_string", "set_string", "to_xml", "_add_units", "_write_model_structure", "log",
-            "_get_log_queue", "_get_fmu_state", "_set_fmu_state"}
-# Everything else BlockSlave defines (real, matrix, vector, inputs_finite, configure,
-# on_initialization_input, enter/exit_initialization_mode, fail, ...) is the FMI 2 glue's
-# own function, bound here unless BlockSlave3 defines it.
-for _name, _member in vars(BlockSlave).items():
-    if not _name.startswith("__") and isinstance(_member, _BORROWABLE) and _name not in _FMI2_IO \
-            and _name not in ("do_step", "setup_experiment") and _name not in BlockSlave3.__dict__:
-        setattr(BlockSlave3, _name, _member)
-del _name, _member
+#: the block-level data the factory copies as they are
+_BLOCK_DATA = ("author", "description", "output_dependencies", "initial_dependencies", "array_descriptions")
+
+
+def fmi3_block(block: type[BlockSlave]) -> type[BlockSlave3]:
+    """The FMI 3 class of an FMI 2 block: BlockSlave3 with the block's own functions (those of
+    the block class and its bases below BlockSlave; do_step becomes block_step) and data.
+
+    The functions are shared, not copied: they must not use zero-argument super(), which
+    is bound to the FMI 2 class."""
+    namespace: dict[str, Any] = {"fmi2_block": block, "__doc__": block.__doc__, "__module__": block.__module__}
+    mro = block.__mro__
+    for klass in reversed(mro[:mro.index(BlockSlave)]):
+        for name, member in vars(klass).items():
+            if not name.startswith("__") and isinstance(member, _BORROWABLE):
+                namespace["block_step" if name == "do_step" else name] = member
+    for name in _BLOCK_DATA:
+        if hasattr(block, name):
+            namespace[name] = getattr(block, name)
+    return type(block.__name__, (BlockSlave3,), namespace)

@@ -4,6 +4,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+#: The shapes of the bounded disturbance d2 (plant_fmu/README.md); the rig protocol sends
+#: the shape as its index in this tuple.
+D2_SHAPES = ("triangle", "square", "sine", "none")
+
 
 @dataclass(frozen=True)
 class ManipulatorParameters:

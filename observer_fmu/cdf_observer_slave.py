@@ -4,7 +4,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec, array_names
+from fascdf_common.block_glue import ParameterError, VariableSpec, array_names
+from fascdf_common.fmi2_slave import BlockSlave
 from fascdf_common.manipulator_interface import (
     Q_MAX,
     disturbance_model_parameters,
@@ -32,8 +33,16 @@ class CdfObserver(BlockSlave):
     initial_dependencies = {**{name: () for name in ESTIMATES}, "y_dot_hat": ("y", "a", "sigma"),
                             **{name: ("alpha", "q", "W[*]", "S[*]") for name in GAINS}}
 
-    def __init__(self, **kwargs: Any) -> None:
-        variables = [
+    array_descriptions = {
+        "W": "Exosystem matrix W (16), 4 x 4; the leading q x q block is used",
+        "S": "Output row S of (16): d1 = S mu; the first q entries are used",
+        "mu_hat": "Estimate of the exosystem state mu; entries beyond q stay 0",
+        "L": "Observer gain L (Ackermann), m + q entries; 0 beyond m + q",
+    }
+
+    @classmethod
+    def variables(cls) -> list[VariableSpec]:
+        return [
             VariableSpec("y", "input", 0.0, "Measured link angle", "rad"),
             VariableSpec("u", "input", 0.0, "Control torque applied over the step", "N.m"),
             VariableSpec("z1_hat", "output", 0.0, "Estimate of z1 = y", "rad"),
@@ -41,15 +50,17 @@ class CdfObserver(BlockSlave):
             *(VariableSpec(n, "output", 0.0, f"Estimate of the exosystem state mu, entry {n[7:-1]}") for n in MU_HAT),
             VariableSpec("d1_hat", "output", 0.0, "Estimate of d1: S mu_hat", "rad/s2"),
             VariableSpec("y_dot_hat", "output", 0.0, "Velocity estimate z2_hat - (sigma/a) y", "rad/s"),
-            VariableSpec("alpha", "parameter", 2.0, "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
+            VariableSpec("alpha", "parameter", 2.0,
+                         "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
             *physical_parameters(),
             *disturbance_model_parameters(with_mu0=False),
             VariableSpec("input_hold", "parameter", "extrapolate",
                          f"How y is held over a step: {', '.join(INPUT_HOLDS)} (see README)"),
-            *(VariableSpec(n, "calculatedParameter", 0.0, f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q")
-              for n in GAINS),
+            *(VariableSpec(n, "calculatedParameter", 0.0,
+                           f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q") for n in GAINS),
         ]
-        super().__init__(variables, **kwargs)
+
+    def init_state(self) -> None:
         self.core: ManipulatorObserver | None = None
         self._build: dict[str, Any] = {}
 

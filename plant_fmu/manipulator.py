@@ -20,9 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from fascdf_common.manipulator import ManipulatorParameters
-
-D2_SHAPES = ("triangle", "square", "sine", "none")
+from fascdf_common.manipulator import D2_SHAPES, ManipulatorParameters
 
 #: Default RK4 sub-step: the paper's sampling period.
 DEFAULT_MAX_SUBSTEP = 1e-4

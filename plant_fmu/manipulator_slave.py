@@ -2,17 +2,18 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
-from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
+from fascdf_common.block_glue import ParameterError, VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 from fascdf_common.manipulator_interface import (
-    disturbance_model_parameters,
+    PLANT_INITIAL_DEPENDENCIES,
+    PLANT_OUTPUT_DEPENDENCIES,
     initial_plant_outputs,
-    physical_parameters,
+    plant_interface,
     read_disturbance_order,
     read_physical_parameters,
 )
-from plant_fmu.manipulator import D2_SHAPES, DEFAULT_MAX_SUBSTEP, BoundedDisturbance, ManipulatorPlant
+from plant_fmu.manipulator import DEFAULT_MAX_SUBSTEP, BoundedDisturbance, ManipulatorPlant
 
 
 class Manipulator(BlockSlave):
@@ -20,27 +21,21 @@ class Manipulator(BlockSlave):
 
     author = "fascdf"
     description = "Single-link robotic manipulator (30) with heterogeneous disturbances d1 (exosystem) and d2 (bounded)"
-    output_dependencies = {"y": (), "y_dot": (), "d1": (), "d2": ()}
-    initial_dependencies = {"y": ("y0",), "y_dot": ("y_dot0",), "d1": ("q", "S[*]", "mu0[*]"),
-                            "d2": ("d2_shape", "d2_amplitude", "d2_frequency")}
+    output_dependencies = PLANT_OUTPUT_DEPENDENCIES
+    initial_dependencies = PLANT_INITIAL_DEPENDENCIES
+    array_descriptions = {
+        "W": "Exosystem matrix W (16), 4 x 4; the leading q x q block is used",
+        "S": "Output row S of (16): d1 = S mu; the first q entries are used",
+        "mu0": "Exosystem initial state mu(0); the first q entries are used",
+    }
 
-    def __init__(self, **kwargs: Any) -> None:
-        variables = [
-            VariableSpec("u", "input", 0.0, "Control torque, held over the communication step", "N.m"),
-            VariableSpec("y", "output", 0.5, "Link angle", "rad"),
-            VariableSpec("y_dot", "output", -0.2, "Link angular velocity", "rad/s"),
-            VariableSpec("d1", "output", 0.0, "Disturbance d1 = S mu from the exosystem (16)", "rad/s2"),
-            VariableSpec("d2", "output", 0.0, "Bounded disturbance d2", "rad/s2"),
-            *physical_parameters(),
-            VariableSpec("y0", "parameter", 0.5, "Initial link angle y(0)", "rad"),
-            VariableSpec("y_dot0", "parameter", -0.2, "Initial angular velocity y'(0)", "rad/s"),
-            *disturbance_model_parameters(with_mu0=True),
-            VariableSpec("d2_shape", "parameter", "triangle", f"Shape of d2: {', '.join(D2_SHAPES)}"),
-            VariableSpec("d2_amplitude", "parameter", 2.0, "Peak value of d2", "rad/s2"),
-            VariableSpec("d2_frequency", "parameter", 2.0, "Frequency of d2", "Hz"),
-            VariableSpec("max_substep", "parameter", DEFAULT_MAX_SUBSTEP, "Largest internal RK4 sub-step", "s"),
-        ]
-        super().__init__(variables, **kwargs)
+    @classmethod
+    def variables(cls) -> list[VariableSpec]:
+        signals, parameters = plant_interface("")
+        return [*signals, *parameters,
+                VariableSpec("max_substep", "parameter", DEFAULT_MAX_SUBSTEP, "Largest internal RK4 sub-step", "s")]
+
+    def init_state(self) -> None:
         self.plant: ManipulatorPlant | None = None
         self.start_time = 0.0
 

@@ -31,6 +31,8 @@ import struct
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from fascdf_common.manipulator import D2_SHAPES
+
 MAGIC = b"FRIG"
 VERSION = 1
 
@@ -78,8 +80,7 @@ CONFIG_FIELDS: tuple[str, ...] = (
     *[f"mu0[{j}]" for j in range(1, Q_MAX + 1)],
     "d2_shape", "d2_amplitude", "d2_frequency", "start_time",
 )
-#: d2_shape travels as its index here (the same order as plant_fmu.manipulator.D2_SHAPES).
-D2_SHAPES = ("triangle", "square", "sine", "none")
+#: d2_shape travels as its index in D2_SHAPES (fascdf_common.manipulator).
 MODES = ("lockstep", "free")
 
 assert len(CONFIG_FIELDS) <= CONFIG_PAYLOAD

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import math
 import weakref
-from typing import Any
 
 from pythonfmu.enums import Fmi2Status
 
-from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
+from fascdf_common.block_glue import ParameterError, VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 from fascdf_common.manipulator_interface import (
-    disturbance_model_parameters,
+    PLANT_INITIAL_DEPENDENCIES,
+    PLANT_OUTPUT_DEPENDENCIES,
+    check_d2,
     initial_plant_outputs,
-    physical_parameters,
+    plant_interface,
     read_disturbance_order,
     read_physical_parameters,
 )
@@ -37,7 +39,8 @@ from rig_fmu.link import RigError, RigLink
 COUNTER_OUTPUTS = (
     ("last_sequence", "Sequence number of the newest rig datagram accepted"),
     ("rig_time", "The rig's simulated time of the state held in the outputs"),
-    ("round_trip_time", "Round trip of the newest accepted state (command sent to state received, minus the rig's dwell)"),
+    ("round_trip_time",
+     "Round trip of the newest accepted state (command sent to state received, minus the rig's dwell)"),
     ("rig_status", "Flags of the newest accepted state (2 watchdog, 4 stopped; see rig_fmu/README.md)"),
     ("datagrams_rejected", "Datagrams rejected: wrong magic, version, kind or size"),
     ("datagrams_lost", "Rig sequence numbers that never arrived"),
@@ -46,7 +49,8 @@ COUNTER_OUTPUTS = (
     ("datagrams_reordered", "Datagrams that arrived after a newer one"),
     ("retransmissions", "Requests sent again after reply_timeout (lockstep STEP, CONFIG)"),
     ("held_steps", "Steps that held the last value (free-running: no new usable state arrived in the step)"),
-    ("degraded_steps", "Steps whose data came more than reply_timeout late (lockstep: retransmitted; free: held value older)"),
+    ("degraded_steps",
+     "Steps whose data came more than reply_timeout late (lockstep: retransmitted; free: held value older)"),
     ("degraded_fraction", "degraded_steps / steps so far"),
     ("degraded", "1 once the run is degraded past max_degraded_fraction (judged from 20 steps on), else 0"),
 )
@@ -65,38 +69,34 @@ class RigInterface(BlockSlave):
     author = "fascdf"
     description = ("Rig interface: the Manipulator plant's interface served by a rig's real-time simulator "
                    "over UDP (lockstep or free-running)")
-    output_dependencies = {name: () for name in ("y", "y_dot", "d1", "d2", *(n for n, _ in COUNTER_OUTPUTS))}
-    # in initialisation mode the outputs follow the parameters, as the plant's do
-    initial_dependencies = {"y": ("y0",), "y_dot": ("y_dot0",), "d1": ("q", "S[*]", "mu0[*]"),
-                            "d2": ("d2_shape", "d2_amplitude", "d2_frequency")}
+    # the plant's structure (in initialisation mode the outputs follow the parameters); the
+    # counters do not depend on u at the same instant either
+    output_dependencies = {**PLANT_OUTPUT_DEPENDENCIES, **{name: () for name, _ in COUNTER_OUTPUTS}}
+    initial_dependencies = PLANT_INITIAL_DEPENDENCIES
 
-    def __init__(self, **kwargs: Any) -> None:
-        variables = [
-            VariableSpec("u", "input", 0.0, "Control torque, sent to the rig every step", "N.m"),
-            VariableSpec("y", "output", 0.5, "Link angle (measured by the rig)", "rad"),
-            VariableSpec("y_dot", "output", -0.2, "Link angular velocity (measured by the rig)", "rad/s"),
-            VariableSpec("d1", "output", 0.0, "Disturbance d1 = S mu (from the rig, its emulator: the exosystem (16))", "rad/s2"),
-            VariableSpec("d2", "output", 0.0, "Bounded disturbance d2 (from the rig)", "rad/s2"),
+    @classmethod
+    def variables(cls) -> list[VariableSpec]:
+        signals, plant_parameters = plant_interface(" (measured by the rig)")
+        return [
+            *signals,
             *(VariableSpec(name, "output", 0.0, text, "s" if name in ("rig_time", "round_trip_time") else None)
               for name, text in COUNTER_OUTPUTS),
-            *physical_parameters(),
-            VariableSpec("y0", "parameter", 0.5, "Initial link angle y(0), sent to the rig", "rad"),
-            VariableSpec("y_dot0", "parameter", -0.2, "Initial angular velocity y'(0), sent to the rig", "rad/s"),
-            *disturbance_model_parameters(with_mu0=True),
-            VariableSpec("d2_shape", "parameter", "triangle", f"Shape of d2: {', '.join(protocol.D2_SHAPES)}"),
-            VariableSpec("d2_amplitude", "parameter", 2.0, "Peak value of d2", "rad/s2"),
-            VariableSpec("d2_frequency", "parameter", 2.0, "Frequency of d2", "Hz"),
+            *plant_parameters,
             VariableSpec("host", "parameter", "127.0.0.1", "Address of the rig's real-time simulator"),
             VariableSpec("port", "parameter", 47800, "UDP port of the rig's real-time simulator"),
             VariableSpec("mode", "parameter", "lockstep",
-                         "lockstep (each step waits for the rig to advance exactly h) or free (the rig runs on its own clock)"),
+                         "lockstep (each step waits for the rig to advance exactly h) or free (the rig runs on its own "
+                         "clock)"),
             VariableSpec("reply_timeout", "parameter", 0.02,
-                         "Lockstep: repeat a request after this long without reply; free: oldest usable state (round trip)", "s"),
+                         "Lockstep: repeat a request after this long without reply; free: oldest usable state "
+                         "(round trip)", "s"),
             VariableSpec("dead_timeout", "parameter", 1.0, "Stop the run after this long without a usable reply", "s"),
             VariableSpec("max_degraded_fraction", "parameter", 0.05,
-                         "Fraction of degraded steps above which the run is flagged degraded (warning, output degraded)"),
+                         "Fraction of degraded steps above which the run is flagged degraded (warning, output "
+                         "degraded)"),
         ]
-        super().__init__(variables, **kwargs)
+
+    def init_state(self) -> None:
         self.link: RigLink | None = None
         self.start_time = 0.0
         self.pending_error: str | None = None
@@ -120,12 +120,7 @@ class RigInterface(BlockSlave):
         self.matrix("W", q, q)  # finite entries (raise ParameterError otherwise)
         self.vector("S", q)
         self.vector("mu0", q)
-        if values["d2_shape"] not in protocol.D2_SHAPES:
-            raise ParameterError(f"d2_shape must be one of {', '.join(protocol.D2_SHAPES)}, got {values['d2_shape']!r}")
-        if not self.real("d2_amplitude") >= 0.0:
-            raise ParameterError(f"d2_amplitude must be >= 0, got {values['d2_amplitude']}")
-        if not self.real("d2_frequency") > 0.0:
-            raise ParameterError(f"d2_frequency must be > 0 [Hz], got {values['d2_frequency']}")
+        check_d2(values["d2_shape"], self.real("d2_amplitude"), self.real("d2_frequency"))
         if values["mode"] not in protocol.MODES:
             raise ParameterError(f"mode must be lockstep or free, got {values['mode']!r}")
         if not str(values["host"]).strip():
@@ -220,7 +215,8 @@ class RigInterface(BlockSlave):
         except RigError as error:
             return self._stop_after_failure(str(error))
         except KeyboardInterrupt:
-            return self._stop_after_failure(f"interrupted (Ctrl-C) at t = {current_time:.6g} s; STOP sent to {link.name}")
+            return self._stop_after_failure(f"interrupted (Ctrl-C) at t = {current_time:.6g} s; "
+                                            f"STOP sent to {link.name}")
         except Exception as error:  # never let an exception out (fmi2Fatal)
             return self._stop_after_failure(f"internal error at t = {current_time:.6g} s: {error!r}")
 

@@ -106,7 +106,8 @@ def test_bundled_packages(fmu3_dir: Path, name: str) -> None:
     assert f"resources/{SLAVE_MODULES[name]}.py" in names
     assert f"resources/{SLAVE_MODULES[name][:-1]}.py" in names  # the FMI 2 script it wraps, top level
     assert "resources/pythonfmu3/fmi3slave.py" in names and "resources/pythonfmu/fmi2slave.py" in names
-    assert "resources/fascdf_common/fmi3_slave.py" in names and "resources/fascdf_common/fmi_slave.py" in names
+    assert {"resources/fascdf_common/fmi3_slave.py", "resources/fascdf_common/fmi2_slave.py",
+            "resources/fascdf_common/block_glue.py"} <= set(names)
     assert f"binaries/x86_64-linux/{name}.so" in names
     assert not any("__pycache__" in n for n in names)
     assert timestamps == {(2020, 1, 1, 0, 0, 0)}

@@ -3,6 +3,7 @@ Theorems 1-2 at system level, and the CLI's outputs."""
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import monolithic_reference as reference
@@ -20,10 +21,13 @@ INDEX_KEYS = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
 
 
 def scenario_copy(name: str, fmu_dir: Path, folder: Path) -> Path:
-    """The repo's scenario with its FMU paths pointing at the test build."""
+    """The repo's scenario (and the scenarios it extends) with FMU paths pointing at the test build."""
     text = (REPO / "scenarios" / f"{name}.toml").read_text()
     target = folder / f"{name}.toml"
     target.write_text(text.replace('"../fmus/', f'"{fmu_dir.as_posix()}/'))
+    base = tomllib.loads(text).get("extends")
+    if base is not None:
+        scenario_copy(Path(base).stem, fmu_dir, folder)
     return target
 
 

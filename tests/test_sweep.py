@@ -37,7 +37,8 @@ INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
 TOY_SOURCE = '''
 import os
 
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 LEVEL = {level!r}
 
@@ -47,13 +48,14 @@ class SweepToy(BlockSlave):
 
     output_dependencies = {{"y": ()}}
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("y", "output", 0.0, "LEVEL * gain + offset"),
             VariableSpec("gain", "parameter", 1.0, "gain"),
             VariableSpec("offset", "parameter", 0.0, "offset"),
             VariableSpec("die", "parameter", 0.0, "os._exit(1) in do_step when > 0"),
-        ], **kwargs)
+        ]
 
     def on_initialization_input(self):
         self.values["y"] = LEVEL * self.values["gain"] + self.values["offset"]

@@ -14,32 +14,36 @@ from fascdf.tools.build.blocks import COMMON_PACKAGE
 SOURCES = {
     "toy_source_slave": '''
 import math
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 
 class ToySource(BlockSlave):
     output_dependencies = {"y": ()}
 
-    def __init__(self, **kwargs):
-        super().__init__([VariableSpec("y", "output", 0.0, "sin(t)", "rad")], **kwargs)
+    @classmethod
+    def variables(cls):
+        return [VariableSpec("y", "output", 0.0, "sin(t)", "rad")]
 
     def do_step(self, current_time, step_size):
         self.values["y"] = math.sin(current_time + step_size)
         return True
 ''',
     "toy_gain_slave": '''
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 
 class ToyGain(BlockSlave):
     output_dependencies = {"y": ("u",)}
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("u", "input", 0.0, "input", "rad"),
             VariableSpec("y", "output", 0.0, "k u", "rad"),
             VariableSpec("k", "parameter", 2.0, "gain"),
-        ], **kwargs)
+        ]
 
     def on_initialization_input(self):
         self.values["y"] = self.values["k"] * self.values["u"]
@@ -49,17 +53,19 @@ class ToyGain(BlockSlave):
         return True
 ''',
     "toy_delay_slave": '''
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 
 class ToyDelay(BlockSlave):
     output_dependencies = {"y": ()}
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("u", "input", 0.0, "input", "rad"),
             VariableSpec("y", "output", 0.0, "u at the start of the step", "rad"),
-        ], **kwargs)
+        ]
 
     def do_step(self, current_time, step_size):
         self.values["y"] = self.values["u"]
@@ -67,7 +73,8 @@ class ToyDelay(BlockSlave):
 ''',
     "toy_vendor_plant_slave": '''
 import math
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 from plant_fmu.manipulator import ManipulatorPlant
 
 DEG = 180.0 / math.pi
@@ -78,12 +85,15 @@ class ToyVendorPlant(BlockSlave):
 
     output_dependencies = {"theta": (), "theta_dot": ()}
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("tau", "input", 0.0, "joint torque", "N.m"),
             VariableSpec("theta", "output", 0.5 * DEG, "joint angle", "deg"),
             VariableSpec("theta_dot", "output", -0.2 * DEG, "joint speed", "deg/s"),
-        ], **kwargs)
+        ]
+
+    def init_state(self):
         self.plant = ManipulatorPlant()
 
     def do_step(self, current_time, step_size):

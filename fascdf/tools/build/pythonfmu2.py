@@ -19,7 +19,7 @@ from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, Bloc
 
 def is_fmi3_only(name: str) -> bool:
     """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
-    return name.endswith("_slave3.py") or name.endswith("fmi3_slave.py")
+    return name.endswith("fmi3_slave.py")
 
 
 def source_digest(block: BlockSource, fmi3: bool = False) -> str:

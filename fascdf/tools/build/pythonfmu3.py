@@ -2,10 +2,11 @@
 
 Each FMI 3 FMU bundles what its FMI 2 FMU bundles (the block's package, the shared
 fascdf_common, the FMI 2 slave script top-level under its FMI 2 name) plus its FMI 3 slave
-script (manipulator_slave3, cdf_observer_slave3, fas_controller_slave3). pythonfmu3 embeds
-itself as the package `pythonfmu3`, which does not clash with the FMI 2 FMUs' `pythonfmu`;
-the FMI 3 FMUs also carry pythonfmu's pure-Python files, because the FMI 2 glue they reuse
-(fascdf_common.fmi_slave) imports pythonfmu. Identical names across FMUs hold identical
+script, which this module writes: one class line that calls the factory
+fascdf_common.fmi3_slave.fmi3_block on the FMI 2 block (manipulator_slave3,
+cdf_observer_slave3, fas_controller_slave3). pythonfmu3 embeds itself as the package
+`pythonfmu3`, which does not clash with the FMI 2 FMUs' `pythonfmu`; the FMI 3 FMUs also
+carry pythonfmu's pure-Python files, because the FMI 2 block classes they reuse import it. Identical names across FMUs hold identical
 code (a process loading both kinds shares one copy of each module, as the FMI 2 FMUs already
 share fascdf_common).
 
@@ -35,25 +36,47 @@ from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PRO
 from fascdf.tools.build.pythonfmu2 import source_digest
 
 
+#: The FMI 3 slave script of a block: pythonfmu3 finds the class by the `Fmi3Slave` in its
+#: class line (a regex that allows no call there); everything else comes from the FMI 2
+#: block through the factory.
+SLAVE_SCRIPT = '''"""FMI 3.0 Co-Simulation slave `{name}` (written by `fascdf build --fmi 3`): the FMI 2 block
+{module}.{name} made an FMI 3 class by fascdf_common.fmi3_slave.fmi3_block."""
+from pythonfmu3 import Fmi3Slave
+
+from fascdf_common.fmi3_slave import fmi3_block
+from {module} import {name} as Fmi2Block
+
+Fmi3Block = fmi3_block(Fmi2Block)
+
+
+class {name}(Fmi3Block, Fmi3Slave):
+    """{doc}"""
+'''
+
+
 @dataclass(frozen=True)
 class Block3Source:
-    """An FMI 3 block: its FMI 3 slave script next to the FMI 2 block it wraps."""
+    """An FMI 3 block: the FMI 2 block it is made from, and the class name."""
 
     fmi2: BlockSource
-    script: str
+    class_name: str
 
     @property
     def fmu_name(self) -> str:
         return self.fmi2.fmu_name
 
     @property
-    def script_path(self) -> Path:
-        return self.fmi2.package_dir / self.script
+    def script_name(self) -> str:
+        return Path(self.fmi2.script).stem + "3.py"
+
+    def script_text(self) -> str:
+        doc = " ".join(f"The FMI 3 version of {self.fmi2.fmu_name}.".split())
+        return SLAVE_SCRIPT.format(name=self.class_name, module=Path(self.fmi2.script).stem, doc=doc)
 
 
-BLOCKS3: tuple[Block3Source, ...] = tuple(
-    Block3Source(block, Path(block.script).stem + "3.py") for block in FMI2_BLOCKS
-    if (block.package_dir / (Path(block.script).stem + "3.py")).is_file())  # the rig interface is FMI 2 only
+#: the rig interface is FMI 2 only
+BLOCKS3: tuple[Block3Source, ...] = tuple(Block3Source(block, block.fmu_name) for block in FMI2_BLOCKS
+                                          if block.fmu_name != "RigInterface")
 
 #: pythonfmu3 builder options (its defaults would write canHandleVariableCommunicationStepSize="false").
 BUILD_OPTIONS = {
@@ -82,6 +105,7 @@ def source_digest3(block: Block3Source) -> str:
     """SHA-256 over the bundled sources (fascdf.build.source_digest) and the generator versions."""
     digest = hashlib.sha256()
     digest.update(source_digest(block.fmi2, fmi3=True).encode())
+    digest.update(block.script_text().encode())
     digest.update(_versions().encode())
     return digest.hexdigest()
 
@@ -103,8 +127,11 @@ def build_block3(block: Block3Source, out_dir: Path) -> Path:
     target = out_dir / f"{block.fmu_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="fascdf_build3_") as staging_name:
         staging = Path(staging_name)
+        script = staging / "script" / block.script_name
+        script.parent.mkdir()
+        script.write_text(block.script_text())
         job = {
-            "script": str(block.script_path),
+            "script": str(script),
             "dest": str(staging / "out"),
             "project_files": [str(block.fmi2.package_dir), str(COMMON_PACKAGE), str(block.fmi2.script_path),
                               str(_pythonfmu_sources(staging))],

@@ -1,0 +1,244 @@
+"""The FMU glue that FMI 2 and FMI 3 share, written once (bundled identically in every FMU).
+
+A block declares its variables as data (`VariableSpec`, from its `variables()`), its true
+input-output structure (`output_dependencies`, `initial_dependencies`) and its numerics
+(`configure`, `do_step`, ...). This module holds everything about that which does not
+depend on the FMI version:
+
+- the declarations: `VariableSpec`, `ParameterError`, array element names;
+- the units (`BASE_UNITS`, the `UnitDefinitions` element) and the GUID of a build;
+- the model structure: which inputs each output depends on, and which inputs and
+  parameters each initial unknown depends on, as names (each version writes them as
+  indices or value references);
+- `BlockBehaviour`: the lifecycle every block shares (values, configuration at
+  exitInitializationMode, outputs that follow the inputs in initialisation mode, input
+  checks, parameter helpers).
+
+fmi2_slave.BlockSlave (pythonfmu) and fmi3_slave.BlockSlave3 (pythonfmu3) add the
+version's variable types, value access and model description.
+
+Configuration errors: a block raises `ParameterError` from `configure()`; the glue logs
+the message with status Error and re-raises, so the importer gets an error at
+initialisation with a message that says what is wrong.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import re
+import uuid
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar
+from xml.etree.ElementTree import Element, SubElement
+
+
+class ParameterError(ValueError):
+    """A parameter value the block cannot run with; the message names it and the fix."""
+
+
+@dataclass(frozen=True)
+class VariableSpec:
+    """One FMI variable of a block, as data."""
+
+    name: str
+    causality: str            # "parameter", "calculatedParameter", "input" or "output"
+    start: float | int | str
+    description: str
+    unit: str | None = None
+
+    @property
+    def kind(self) -> type:
+        return type(self.start)
+
+
+def array_names(base: str, shape: tuple[int, ...]) -> list[str]:
+    """Element names, 1-based and row-major (FMI 3's serialisation order, FMI 2's structured
+    names): array_names("W", (2, 2)) -> W[1,1], W[1,2], W[2,1], W[2,2]."""
+    return [f"{base}[{','.join(map(str, index))}]"
+            for index in itertools.product(*(range(1, n + 1) for n in shape))]
+
+
+#: UnitDefinitions: SI base-unit exponents (kg, m, s, rad) of every unit the blocks use.
+BASE_UNITS: dict[str, dict[str, int | float]] = {
+    "rad": {"rad": 1},
+    "deg": {"rad": 1, "factor": 0.017453292519943295},
+    "deg/s": {"rad": 1, "s": -1, "factor": 0.017453292519943295},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "1/s": {"s": -1},
+}
+
+
+def unit_definitions(units: Iterable[str]) -> Element:
+    """The UnitDefinitions element of the given units (sorted)."""
+    used = sorted(set(units))
+    unknown = [u for u in used if u not in BASE_UNITS]
+    if unknown:
+        raise ValueError(f"no UnitDefinition for {unknown}")
+    element = Element("UnitDefinitions")
+    for unit in used:
+        unit_element = SubElement(element, "Unit", name=unit)
+        SubElement(unit_element, "BaseUnit", {k: str(v) for k, v in BASE_UNITS[unit].items()})
+    return element
+
+
+def insert_after_cosimulation(root: Element, element: Element) -> None:
+    """Put `element` where the schemas want UnitDefinitions: right after CoSimulation."""
+    position = next(i for i, child in enumerate(list(root)) if child.tag == "CoSimulation") + 1
+    root.insert(position, element)
+
+
+def build_guid(namespace: str, model_name: str) -> str | None:
+    """The GUID (FMI 2) or instantiation token (FMI 3) of a reproducible build: derived from
+    the digest of the bundled sources that `fascdf build` sets, None outside a build."""
+    digest = os.environ.get("FASCDF_BUILD_DIGEST")
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"{namespace}:{model_name}:{digest}")) if digest else None
+
+
+def expand_dependencies(deps: Iterable[str], allowed: list[str], owner: str) -> list[str]:
+    """Names in `allowed` matched by the patterns in deps (only * is special: W[*])."""
+    out: list[str] = []
+    for pattern in deps:
+        regex = re.compile(re.escape(pattern).replace(r"\*", ".*") + "$")
+        matched = [n for n in allowed if regex.match(n)]
+        if not matched:
+            raise ValueError(f"{owner} depends on {pattern!r}, which matches no allowed variable")
+        out.extend(m for m in matched if m not in out)
+    return out
+
+
+def model_structure(specs: Mapping[str, VariableSpec], output_dependencies: Mapping[str, Iterable[str]],
+                    initial_dependencies: Mapping[str, Iterable[str]]
+                    ) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
+    """The true structure as names, in declaration order: output -> the inputs it depends on
+    (step mode), and initial unknown (output, calculated parameter) -> the inputs and
+    parameters it depends on in initialisation mode (default: its step-mode dependencies)."""
+    for output in output_dependencies:
+        if specs.get(output) is None or specs[output].causality != "output":
+            raise ValueError(f"output_dependencies names {output}, which is not an output")
+    for unknown in initial_dependencies:
+        if specs.get(unknown) is None or specs[unknown].causality not in ("output", "calculatedParameter"):
+            raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
+    names = list(specs)
+    inputs = [n for n in names if specs[n].causality == "input"]
+    knowns = [n for n in names if specs[n].causality in ("input", "parameter")]
+    outputs = {n: expand_dependencies(output_dependencies.get(n, ()), inputs, n)
+               for n in names if specs[n].causality == "output"}
+    initial = {n: expand_dependencies(initial_dependencies.get(n, output_dependencies.get(n, ())), knowns, n)
+               for n in names if specs[n].causality in ("output", "calculatedParameter")}
+    return outputs, initial
+
+
+class BlockBehaviour:
+    """The lifecycle every fascdf block has, in FMI 2 and FMI 3 alike.
+
+    A block subclass defines `variables()` (its VariableSpecs), `init_state()` (its own
+    instance attributes), `configure()` (validate parameters, build the numerical core;
+    raise ParameterError), `on_initialization_input()` (outputs in initialisation mode) and
+    `do_step(current_time, step_size) -> bool`. Values live in one dict, `self.values`,
+    keyed by the variable name (array elements in the bracket form `W[1,2]`).
+    """
+
+    #: output name -> input names it depends on at the same instant (step mode).
+    output_dependencies: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+    #: output or calculated parameter -> the inputs and parameters (initial = exact) it depends
+    #: on in initialisation mode; names may be patterns ("W[*]"). Unlisted outputs default to
+    #: their step-mode input dependencies.
+    initial_dependencies: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+    #: FMI 3 array name -> its description (default: the first element's, up to its first comma).
+    array_descriptions: ClassVar[Mapping[str, str]] = {}
+
+    specs: dict[str, VariableSpec]
+    values: dict[str, Any]
+    in_initialization: bool
+    modelName: str
+
+    @classmethod
+    def variables(cls) -> list[VariableSpec]:
+        """The block's variables, in the order of the model description."""
+        return []
+
+    def init_state(self) -> None:
+        """Set the block's own instance attributes (called once by the glue's __init__)."""
+
+    def log_error(self, message: str) -> None:
+        """Log `message` with status Error (each FMI version's glue defines it)."""
+        raise NotImplementedError
+
+    def _getter_for(self, name: str) -> Callable[[], Any]:
+        values = self.values
+        return lambda: values[name]
+
+    def _setter_for(self, name: str) -> Callable[[Any], None]:
+        values = self.values
+
+        def setter(value: Any) -> None:
+            values[name] = value
+            if self.in_initialization:
+                self.on_initialization_input()
+        return setter
+
+    # -- lifecycle hooks for blocks ---------------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        """The experiment's start (and stop) time; blocks that need them override this."""
+
+    def configure(self) -> None:
+        """Validate parameters and build the numerical core; raise ParameterError."""
+
+    def on_initialization_input(self) -> None:
+        """Recompute outputs after an input or parameter changed in initialisation mode."""
+
+    def enter_initialization_mode(self) -> None:
+        # values read in initialisation mode follow the parameters set before it
+        self.in_initialization = True
+        self.on_initialization_input()
+
+    def exit_initialization_mode(self) -> None:
+        try:
+            self.configure()
+        except (ParameterError, ValueError) as error:
+            self.log_error(f"{self.modelName}: invalid parameters: {error}")
+            raise
+        finally:
+            self.in_initialization = False
+
+    def inputs_finite(self, time: float) -> bool:
+        """Check the inputs before a step; a non-finite one is logged and the step refused."""
+        names = self.__dict__.get("_float_inputs")
+        if names is None:
+            names = self._float_inputs = [n for n, s in self.specs.items()
+                                          if s.causality == "input" and s.kind is float]
+        values = self.values
+        for name in names:
+            if not math.isfinite(values[name]):
+                self.fail(f"input {name} is non-finite ({values[name]}) at t = {time}")
+                return False
+        return True
+
+    def fail(self, message: str) -> None:
+        """Log an error during stepping; the caller returns False or raises."""
+        self.log_error(f"{self.modelName}: {message}")
+
+    # -- parameter helpers for blocks ---------------------------------------------------------
+    def real(self, name: str) -> float:
+        value = float(self.values[name])
+        if not math.isfinite(value):
+            raise ParameterError(f"{name} must be finite, got {value}")
+        return value
+
+    def matrix(self, base: str, rows: int, cols: int) -> list[list[float]]:
+        return [[self.real(f"{base}[{i},{j}]") for j in range(1, cols + 1)] for i in range(1, rows + 1)]
+
+    def vector(self, base: str, size: int) -> list[float]:
+        return [self.real(f"{base}[{i}]") for i in range(1, size + 1)]
