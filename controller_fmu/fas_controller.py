@@ -5,7 +5,7 @@ second-order FAS (35), rewritten as (36); the control law (38)
 
     u = -a [ tau + (2r - sigma/a) z2_hat + d1_hat ]
 
-uses tau from (37) with the erratum of NOTES.md (y_d'' where the paper prints y_d'):
+uses tau from (37) with the erratum of docs/paper-notes.md (y_d'' where the paper prints y_d'):
 
     tau = r^2 beta - (Mgl/a) sin y - y_d'' - 2 r y_d' - (sigma/a)(2r - sigma/a) y.
 
@@ -81,7 +81,7 @@ class FasControlLaw:
         self._kg = params.gravity_gain
 
     def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
-        """tau of (37), corrected per NOTES.md."""
+        """tau of (37), corrected per docs/paper-notes.md."""
         r, kd = self.r, self._kd
         return (r * r * beta - self._kg * math.sin(y) - yd_ddot - 2.0 * r * yd_dot
                 - kd * (2.0 * r - kd) * y)

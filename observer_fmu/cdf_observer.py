@@ -7,7 +7,7 @@ systems", Sections 3-4.
 The system class (15): an m-th order chain z1' = z2 + phi_1(y), ..., zm' = eta(y) u
 + phi_m(y) + d1 + d2, y = z1, with d1 = S mu from the exosystem mu' = W mu (16).
 Stacking Y = [z1..zm, mu] gives (19): Y' = F Y + phi_bar(y) + E [eta(y) u + d2],
-y = C Y, with F from (18) and E the m-th unit vector of length m + q (NOTES.md erratum).
+y = C Y, with F from (18) and E the m-th unit vector of length m + q (docs/paper-notes.md erratum).
 
 The observer (23): Yhat' = (F - L C) Yhat + phi_bar(y) + L y + E eta(y) u, with L
 placed so that every eigenvalue of F - L C equals -alpha (Ackermann's formula).

@@ -6,7 +6,7 @@ Pure numerics (numpy/scipy, no FMI).
     mu' = W mu,  d1 = S mu                                               (16)
 
 d1 comes from the exosystem; mu is propagated exactly with expm(W dt). d2 is a bounded
-signal (the paper leaves it unknown; NOTES.md fixes the triangle used here). The
+signal (the paper leaves it unknown; docs/paper-notes.md fixes the triangle used here). The
 mechanical state [y, y'] is integrated with classical RK4 at fixed sub-steps of at
 most `max_substep`, with u held over the communication step. Every time instant is
 computed from an integer count (start + k * dt), never accumulated.
@@ -28,7 +28,7 @@ DEFAULT_MAX_SUBSTEP = 1e-4
 
 @dataclass(frozen=True)
 class BoundedDisturbance:
-    """d2(t): a periodic bounded signal, zero at t = 0 (NOTES.md conventions).
+    """d2(t): a periodic bounded signal, zero at t = 0 (docs/paper-notes.md conventions).
 
     triangle: A (2/pi) asin(sin(2 pi f t)); square: A sign(sin(2 pi f t)); sine: A sin(2 pi f t).
     """

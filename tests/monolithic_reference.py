@@ -1,6 +1,6 @@
 """An independent monolithic simulation of the paper's closed loop (tests only).
 
-Written from the paper's equations (30), (33), (37)-(38) and NOTES.md, sharing no code
+Written from the paper's equations (30), (33), (37)-(38) and docs/paper-notes.md, sharing no code
 with the blocks: continuous plant, continuous observer driven by the continuous y,
 continuous control law, reference filter integrated as two extra states. Solved with
 scipy's DOP853 at tight tolerances; sampled at t_i = i T*, i = 1..N.
@@ -19,12 +19,12 @@ PAPER_GAINS = {2.0: (8.0, 23.0, 7.0, 24.0), 1.5: (6.0, 12.5, 7.4375, 7.5)}
 
 
 def d1_exact(t: np.ndarray | float) -> np.ndarray | float:
-    """NOTES.md: eps = sqrt(2), rho = -3 pi / 4 gives d1(t) = -sin t - cos t."""
+    """docs/paper-notes.md: eps = sqrt(2), rho = -3 pi / 4 gives d1(t) = -sin t - cos t."""
     return -np.sin(t) - np.cos(t)
 
 
 def d2_triangle(t: float) -> float:
-    """NOTES.md: 2 (2/pi) asin(sin(2 pi 2 t))."""
+    """docs/paper-notes.md: 2 (2/pi) asin(sin(2 pi 2 t))."""
     return 2.0 * (2.0 / math.pi) * math.asin(math.sin(4.0 * math.pi * t))
 
 

@@ -1,8 +1,7 @@
 """Tests of the pure numerical cores (no FMI): observer, plant, controller.
 
 Equation numbers refer to "Composite disturbance filtering and full actuation control for
-fully observed systems" (/work/shared/paper/cdf-fas-fos-paper.md); conventions and errata
-are those of /work/shared/paper/NOTES.md.
+fully observed systems"; conventions and errata are those of docs/paper-notes.md.
 
 Every expected value is either printed in the paper or computed here independently of the
 code under test (closed forms, scipy.integrate.solve_ivp, frequency response of the error
@@ -49,7 +48,7 @@ EPS = float(np.finfo(float).eps)
 
 # --- independent helpers ----------------------------------------------------------------
 def paper_d1(t: float) -> float:
-    """d1(t) = sqrt(2) sin(t - 3 pi / 4) = -sin t - cos t (NOTES.md, mu(0) = [1, -1])."""
+    """d1(t) = sqrt(2) sin(t - 3 pi / 4) = -sin t - cos t (docs/paper-notes.md, mu(0) = [1, -1])."""
     return -math.sin(t) - math.cos(t)
 
 
@@ -132,7 +131,7 @@ def pendulum_rhs(u: float, d2: Callable[[float], float]) -> Callable[[float, np.
 )
 def test_paper_gains(alpha: float, expected_L: list[float]) -> None:
     design = design_observer(2, PAPER_W, PAPER_S, alpha=alpha)
-    # The paper's numbers are exact dyadic rationals (NOTES.md: they are exactly Ackermann's
+    # The paper's numbers are exact dyadic rationals (docs/paper-notes.md: they are exactly Ackermann's
     # formula); entries are <= 24 and (s+alpha)^4 has coefficients <= 32, so round-off is
     # ~1e-13. 1e-9 is far below the printed resolution (4 decimals, i.e. 5e-5).
     np.testing.assert_allclose(design.L, expected_L, rtol=0.0, atol=1e-9)
@@ -428,7 +427,7 @@ def test_plant_rejects_bad_arguments() -> None:
 # 7. BoundedDisturbance
 # ========================================================================================
 def test_triangle_shape() -> None:
-    d2 = BoundedDisturbance()  # triangle, amplitude 2, 2 Hz (NOTES.md)
+    d2 = BoundedDisturbance()  # triangle, amplitude 2, 2 Hz (docs/paper-notes.md)
     d2.validate()
     assert d2(0.0) == 0.0
     # Near the peaks asin(sin x) loses ~sqrt(eps) ~ 1e-8 (asin' is infinite at 1): use 1e-7.
@@ -626,10 +625,10 @@ def test_theorem1_no_d2_errors_vanish() -> None:
         # d2 = 0: the continuous-time error of (24) decays like t^3 e^{-2 t} (~1e-13 at
         # 20 s). What is left is the sampled observer's discretisation residual: y is
         # extrapolated linearly over a step, a forcing error ~ y'' h^2, i.e. O(1e-6) times
-        # the gains at h = 1e-3. 1e-5 bounds it with margin, and is 5 orders below the
-        # initial error.
-        assert np.max(np.abs(tail(run.z2_error, run.t, 5.0))) < 1e-5
-        assert np.max(np.abs(tail(run.d1_error, run.t, 5.0))) < 1e-5
+        # the gains at h = 1e-3. Measured: 2.0e-6 (z2) and 2.5e-6 (d1) at h = 1e-3; the bound
+        # is a quarter above, 5 orders below the initial error.
+        assert np.max(np.abs(tail(run.z2_error, run.t, 5.0))) < 3.2e-6
+        assert np.max(np.abs(tail(run.d1_error, run.t, 5.0))) < 3.2e-6
     # The residual is second order in h (halving h divides it by ~4) ...
     for name in ("z2_error", "d1_error"):
         e_coarse = np.max(np.abs(tail(getattr(coarse, name), coarse.t, 5.0)))
@@ -637,11 +636,11 @@ def test_theorem1_no_d2_errors_vanish() -> None:
         assert 3.0 < e_coarse / e_fine < 5.0, (name, e_coarse, e_fine)
     # ... so its Richardson extrapolation h -> 0, (4 e_{h/2} - e_h) / 3 on the common grid
     # t = k * 1e-3, estimates the continuous-time error of Theorem 1, which must vanish:
-    # below 1e-6 by t = 15..20 s (the O(h^3) remainder is ~1e-9).
+    # the O(h^3) remainder is what is left by t = 15..20 s (measured: 2.0e-9 and 3.5e-9).
     for name in ("z2_error", "d1_error"):
         extrapolated = (4.0 * getattr(fine, name)[1::2] - getattr(coarse, name)) / 3.0
         np.testing.assert_allclose(fine.t[1::2], coarse.t, rtol=0.0, atol=1e-12)
-        assert np.max(np.abs(tail(extrapolated, coarse.t, 5.0))) < 1e-6
+        assert np.max(np.abs(tail(extrapolated, coarse.t, 5.0))) < 4.5e-9
 
 
 def error_dynamics_prediction(alpha: float, amplitude: float = 2.0, frequency: float = 2.0,
@@ -681,17 +680,17 @@ def test_theorem1_triangle_tail_bounded_and_matches_error_dynamics(alpha: float)
     rms_z, rms_d, sup_z, sup_d = error_dynamics_prediction(alpha)
     ez, ed = tail(run.z2_error, run.t, 5.0), tail(run.d1_error, run.t, 5.0)
     assert ez.size == 5000
-    # Bounded (Theorem 1): below the sup of the periodic steady state of (24), with 1 %
-    # for the sampled implementation.
-    assert np.max(np.abs(ez)) <= 1.01 * sup_z
-    assert np.max(np.abs(ed)) <= 1.01 * sup_d
+    # Bounded (Theorem 1): below the sup of the periodic steady state of (24) (measured: at
+    # most 0.9999 of it, d1 at alpha = 4).
+    assert np.max(np.abs(ez)) <= sup_z
+    assert np.max(np.abs(ed)) <= sup_d
     # The last 5 s are 10 whole periods of d2 and the transient (~t^3 e^{-alpha t}) is gone
     # (< 1e-9 at t = 15 s for alpha = 2, t = 5 s for alpha >= 8), so the RMS of the samples
     # is the steady-state RMS of (24). The sampled observer deviates from the continuous
-    # one by O((w h)^2) with w = max(alpha, 3 * 2 pi f) <= 38 rad/s, i.e. <= 1.5e-3 at
-    # h = 1e-3 (the harmonic truncation is ~1e-8): rtol 2e-3.
-    assert rms(ez) == pytest.approx(rms_z, rel=2e-3)
-    assert rms(ed) == pytest.approx(rms_d, rel=2e-3)
+    # one by O((w h)^2) with w = max(alpha, 3 * 2 pi f) <= 38 rad/s at h = 1e-3 (the harmonic
+    # truncation is ~1e-8). Measured: 4.5e-4 at worst (z2, alpha = 32), else below 7e-5.
+    assert rms(ez) == pytest.approx(rms_z, rel=5.6e-4)
+    assert rms(ed) == pytest.approx(rms_d, rel=5.6e-4)
 
 
 def test_theorem1_z2_residual_shrinks_for_large_alpha() -> None:
@@ -726,7 +725,7 @@ def test_theorem1_paper_claim_residual_shrinks_from_alpha_2_to_4() -> None:
 # 11. Theorem 2: closed loop plant + observer + controller (no FMI)
 # ========================================================================================
 class PrintedErratumController(FasControlLaw):
-    """tau as printed in (37): y_d' where the derivation gives y_d'' (NOTES.md erratum)."""
+    """tau as printed in (37): y_d' where the derivation gives y_d'' (docs/paper-notes.md erratum)."""
 
     def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
         return super().tau(y, beta, yd_dot, yd_dot)
@@ -758,8 +757,8 @@ def test_theorem2_tracking_error_vanishes_without_d2() -> None:
     assert abs(beta[0]) == pytest.approx(0.5)  # y(0) = 0.5, y_d(0) = 0
     # In continuous time beta -> 0 (Theorem 2 with the corrected (37)). The sampled loop
     # holds u over h = 1e-3, an acceleration error ~ (h/2) |du*/dt| / a filtered by
-    # 1/(s + r)^2 with r = 12: O(1e-5). 1e-4 bounds it and is 3.5 orders below |beta(0)|.
-    assert np.max(np.abs(tail(beta, t, 5.0))) < 1e-4
+    # 1/(s + r)^2 with r = 12: O(1e-5). Measured: 1.04e-5; the bound is a quarter above.
+    assert np.max(np.abs(tail(beta, t, 5.0))) < 1.3e-5
 
 
 def test_theorem2_printed_erratum_form_does_not_converge() -> None:
@@ -768,7 +767,7 @@ def test_theorem2_printed_erratum_form_does_not_converge() -> None:
     tail_ok = np.max(np.abs(tail(beta_ok, t, 5.0)))
     tail_bad = np.max(np.abs(tail(beta_bad, t, 5.0)))
     # With y_d' in place of y_d'' the loop (39) gets the extra forcing y_d'' - y_d' = O(1),
-    # seen through 1/(s + r)^2: |beta| ~ 1/r^2 ~ 7e-3, not 0. Require 10x the corrected tail
-    # and an absolute level that sampling effects cannot explain.
-    assert tail_bad > 10.0 * tail_ok
-    assert tail_bad > 1e-3
+    # seen through 1/(s + r)^2: |beta| ~ 1/r^2 ~ 7e-3, not 0 (measured: 5.34e-3, 500 times the
+    # corrected tail). Require 100x the corrected tail and a level sampling cannot explain.
+    assert tail_bad > 100.0 * tail_ok
+    assert tail_bad > 4e-3

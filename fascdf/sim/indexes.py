@@ -4,7 +4,7 @@ Grammar (a subset of Python expressions, checked node by node; nothing is eval'e
 numbers, `dt` (the spacing of the samples), signals `component.variable` (array
 elements `observer.mu_hat[1]`), + - * / **, unary -, and the functions
 rmse, mean, sum, max, min, abs, sqrt. Samples are those at t_i = t0 + i dt, i = 1..N
-(the initial point is not a sample, NOTES.md), so G_u = T* sum u_i^2 is `dt * sum(controller.u ** 2)`.
+(the initial point is not a sample, docs/paper-notes.md, C5), so G_u = T* sum u_i^2 is `dt * sum(controller.u ** 2)`.
 """
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ def write_signals_csv(path: Path, result: RunResult) -> None:
 
 
 def compute_indexes(system: System, result: RunResult) -> dict[str, float | None]:
-    """Indexes over the samples t_i, i = 1..N (the initial point is excluded, NOTES.md)."""
+    """Indexes over the samples t_i, i = 1..N (the initial point is excluded, docs/paper-notes.md, C5)."""
     samples = {name: values[1:] for name, values in result.signals.items()}
     dt = system.step * system.scenario.record_interval
     out: dict[str, float | None] = {}

@@ -6,7 +6,7 @@ no code with the blocks. For each paper scenario it writes
 
 - `<scenario>.csv`: the signals beta, delta, d1_tilde, u decimated to every DECIMATION-th
   communication point (t = 10 ms, 20 ms, ...), ten significant digits;
-- `indexes.json`: the four indexes over all 300,000 samples t_i = i T*, i = 1..N (NOTES.md),
+- `indexes.json`: the four indexes over all 300,000 samples t_i = i T*, i = 1..N (docs/paper-notes.md, C5),
   with the settings and library versions that produced them.
 
 tests/test_reference.py runs the co-simulation against these files.
