@@ -2,11 +2,14 @@
 local workers (issue 7). Each measurement is a fresh `fascdf sweep` process; the wall time
 includes starting the local cluster, as a user sees it.
 
-    python benchmarks/sweep_throughput.py [--runs 8] [--step 1e-3] [--out benchmarks/results/sweep_throughput.json]
+    python benchmarks/sweep_throughput.py [--runs 8] [--step 1e-3] [--out FILE.json]
+
+(default output: benchmarks/results/sweep_throughput-<UTC date>.json)
 """
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import os
 import subprocess
@@ -41,7 +44,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=8)
     parser.add_argument("--step", type=float, default=1e-3)
-    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "sweep_throughput.json"))
+    today = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d")
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / f"sweep_throughput-{today}.json"))
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="fascdf_sweep_bench_") as folder:
         work = Path(folder)
@@ -55,7 +59,8 @@ def main() -> int:
     print("| workers | runs | wall [s] | runs per minute |\n|---|---|---|---|")
     for row in rows:
         print(f"| {row['workers']} | {row['runs']} | {row['wall_s']:.1f} | {row['runs_per_minute']:.1f} |")
-    print(f"speed-up with 2 workers: {document['speedup_2_over_1']:.2f}x (load average {document['load_average'][0]:.1f})")
+    print(f"speed-up with 2 workers: {document['speedup_2_over_1']:.2f}x "
+          f"(load average {document['load_average'][0]:.1f})")
     return 0
 
 
