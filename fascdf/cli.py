@@ -57,7 +57,8 @@ def _load(args: argparse.Namespace):
         from fascdf.tools.ssp import load_ssp
 
         scenario = load_ssp(path)
-        for value, option, field in ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step")):
+        settings = ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step"))
+        for value, option, field in settings:
             if not math.isfinite(value) and option is None:
                 raise UserError(path, "ssd:DefaultExperiment", f"the SSP gives no {field}",
                                 f"pass --{field.replace(' ', '-')}")

@@ -92,7 +92,8 @@ def test_model_exchange_only(paper: Path, fmu_dir: Path, tmp_path: Path, capsys:
     ('d2_shape = "triangle"', "d2_shape = 3", ("components.plant.parameters.d2_shape", "not a valid String")),
     ("[experiment]", "[experiment\n", ("not valid TOML",)),
     ('rmse_beta = "rmse(controller.beta)"', 'rmse_beta = "__import__(\'os\')"', ("indexes.rmse_beta", "not allowed")),
-    ('rmse_beta = "rmse(controller.beta)"', 'rmse_beta = "rmse(controller.nope)"', ("indexes.rmse_beta", "not recorded")),
+    ('rmse_beta = "rmse(controller.beta)"', 'rmse_beta = "rmse(controller.nope)"',
+     ("indexes.rmse_beta", "not recorded")),
 ])
 def test_malformed_scenarios(paper: Path, capsys: pytest.CaptureFixture, old: str, new: str,
                              needles: tuple[str, ...]) -> None:

@@ -148,7 +148,8 @@ def test_open_instance_dispatch_and_same_api(fmu_dir: Path, fmu3_dir: Path, tmp_
     made = []
     try:
         for folder, kind in ((fmu_dir, Fmi2Instance), (fmu3_dir, Fmi3Instance)):
-            instance = open_instance(read_interface(folder / "FasController.fmu", "test", "x"), f"c{len(made)}", tmp_path)
+            interface = read_interface(folder / "FasController.fmu", "test", "x")
+            instance = open_instance(interface, f"c{len(made)}", tmp_path)
             made.append(instance)
             assert type(instance) is kind
             for attribute in ("interface", "name", "messages", "worst_status", "freed", "unzip_dir"):
@@ -307,7 +308,8 @@ def test_master_paper_scenario_fmi2_fmi3_mixed(fmu_dir: Path, fmu3_dir: Path, tm
     runs = {label: run(scenario_copy(tmp_path / label, plant, others))
             for label, plant, others in (("fmi2", fmu_dir, fmu_dir), ("fmi3", fmu3_dir, fmu3_dir),
                                          ("mixed", fmu3_dir, fmu_dir))}
-    versions = {label: {c: i.fmi_version for c, i in system.interfaces.items()} for label, (system, _, _) in runs.items()}
+    versions = {label: {c: i.fmi_version for c, i in system.interfaces.items()}
+                for label, (system, _, _) in runs.items()}
     assert versions == {"fmi2": dict.fromkeys(("plant", "observer", "controller"), "2.0"),
                         "fmi3": dict.fromkeys(("plant", "observer", "controller"), "3.0"),
                         "mixed": {"plant": "3.0", "observer": "2.0", "controller": "2.0"}}

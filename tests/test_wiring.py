@@ -34,7 +34,8 @@ def vendor_scenario(fmu_dir: Path, folder: Path, vendor: Path, scaled: bool) -> 
     text = text.replace('"plant.y -> controller.y"', f'{{ connect = "plant.theta -> controller.y"{scale} }}')
     text = text.replace('"controller.u -> plant.u"', '"controller.u -> plant.tau"')
     text = text.replace('signals = ["*"]', 'signals = ["controller.*", "observer.*", "plant.theta"]')
-    text = text.replace('rmse_delta = "rmse(plant.y_dot - observer.y_dot_hat)"', 'rmse_delta = "rmse(observer.y_dot_hat)"')
+    text = text.replace('rmse_delta = "rmse(plant.y_dot - observer.y_dot_hat)"',
+                        'rmse_delta = "rmse(observer.y_dot_hat)"')
     text = text.replace('rmse_d1 = "rmse(plant.d1 - observer.d1_hat)"', 'rmse_d1 = "rmse(observer.d1_hat)"')
     path.write_text(text)
     return path

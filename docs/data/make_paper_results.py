@@ -51,16 +51,16 @@ def window_rms(times: np.ndarray, values: np.ndarray, start: float, stop: float)
 
 def main() -> int:
     sys.path.insert(0, str(ROOT))
+    from fascdf.files import atomic_write
     from fascdf.sim.master import run_system
     from fascdf.sim.results import compute_indexes
     from fascdf.sim.scenario import load_scenario
     from fascdf.sim.system import assemble
-    from fascdf.files import atomic_write
     from fascdf.tools.build.pythonfmu2 import build_all
 
     document: dict = {
         "what": "Section 5 figures of the co-simulation (docs/results.md); written by docs/data/make_paper_results.py",
-        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "versions": {"python": platform.python_version(),
                      **{name: version(name) for name in ("fascdf", "fmpy", "pythonfmu", "numpy", "scipy")}},
         "scenarios": {}, "alpha_tails": {}, "r_tails": {},

@@ -1,6 +1,7 @@
 """FMI 3.0 Co-Simulation for the master: the interface of an FMI 3 FMU and one instance.
 
-`read_fmi3_interface` gives the same `FmuInterface` as fascdf.fmi.fmi2 does for FMI 2, so scenarios, the schedule and the recording need not know the version:
+`read_fmi3_interface` gives the same `FmuInterface` as fascdf.fmi.fmi2 does for FMI 2, so
+scenarios, the schedule and the recording need not know the version:
 
 - types: Float64/Float32 -> "Real", Int8..UInt64 -> "Integer", Boolean, String, Enumeration
   keep their names; the FMI 3 type is kept in `Variable.fmi_type`.

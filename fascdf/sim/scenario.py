@@ -186,7 +186,8 @@ def load_scenario(path: Path) -> Scenario:
             raise UserError(where, f"{field_name}.parameters", "must be a table of name = value")
         for key, value in parameters.items():
             if not isinstance(value, (bool, int, float, str)):
-                raise UserError(where, f"{field_name}.parameters.{key}", f"must be a number, boolean or string, got {value!r}")
+                raise UserError(where, f"{field_name}.parameters.{key}",
+                                f"must be a number, boolean or string, got {value!r}")
         components[name] = Component(name, (path.parent / fmu).resolve(), dict(parameters))
     connections = []
     for i, item in enumerate(data.get("connections", [])):

@@ -48,7 +48,8 @@ class Schedule:
             if held:
                 parts.append("set held inputs (values at t_k): " + ", ".join(l.connection.target[1] for l in held))
             if direct:
-                parts.append("set direct inputs (values at t_k+1): " + ", ".join(l.connection.target[1] for l in direct))
+                names = ", ".join(link.connection.target[1] for link in direct)
+                parts.append(f"set direct inputs (values at t_k+1): {names}")
             parts.append("doStep(t_k, h)")
             parts.append("get outputs (values at t_k+1)")
             lines.append(f"  {i}. {name}: " + "; ".join(parts))

@@ -17,6 +17,7 @@ from fascdf.files import atomic_write
 from fascdf.tools.build.archive import normalise_archive
 from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
 
+
 def is_fmi3_only(name: str) -> bool:
     """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
     return name.endswith("fmi3_slave.py")

@@ -6,9 +6,9 @@ script, which this module writes: one class line that calls the factory
 fascdf_common.fmi3_slave.fmi3_block on the FMI 2 block (manipulator_slave3,
 cdf_observer_slave3, fas_controller_slave3). pythonfmu3 embeds itself as the package
 `pythonfmu3`, which does not clash with the FMI 2 FMUs' `pythonfmu`; the FMI 3 FMUs also
-carry pythonfmu's pure-Python files, because the FMI 2 block classes they reuse import it. Identical names across FMUs hold identical
-code (a process loading both kinds shares one copy of each module, as the FMI 2 FMUs already
-share fascdf_common).
+carry pythonfmu's pure-Python files, because the FMI 2 block classes they reuse import it.
+Identical names across FMUs hold identical code (a process loading both kinds shares one copy
+of each module, as the FMI 2 FMUs already share fascdf_common).
 
 Builds are reproducible like fascdf.build's (its helpers are reused): the instantiation
 token is derived from the bundled sources and the pythonfmu/pythonfmu3 versions, the
@@ -32,9 +32,9 @@ from pathlib import Path
 
 from fascdf.files import atomic_write
 from fascdf.tools.build.archive import normalise_archive
-from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
+from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS
+from fascdf.tools.build.blocks import COMMON_PACKAGE, PROJECT_ROOT, BlockSource
 from fascdf.tools.build.pythonfmu2 import source_digest
-
 
 #: The FMI 3 slave script of a block: pythonfmu3 finds the class by the `Fmi3Slave` in its
 #: class line (a regex that allows no call there); everything else comes from the FMI 2

@@ -92,7 +92,7 @@ def prepare(spec: SweepSpec) -> Prepared:
     runs = plan_runs(spec.grid, spec.n_random, spec.seed, spec.dists)
     hashes = {name: i.sha256 for name, i in interfaces.items()}
     blobs: dict[str, bytes] = {}
-    for name, interface in interfaces.items():
+    for interface in interfaces.values():
         data = Path(interface.path).read_bytes()
         if hashlib.sha256(data).hexdigest() != interface.sha256:
             raise UserError(interface.path, "", "the FMU changed while the sweep was being prepared", "try again")
