@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 from collections.abc import Callable
@@ -42,6 +43,12 @@ def sig(value: float, digits: int = 3) -> str:
         return "0"
     text = f"{value:.{digits}g}"
     return text.replace("e-0", "e-").replace("e+0", "e")
+
+
+def upper(value: float, digits: int = 2) -> str:
+    """A bound above value with `digits` significant digits (rounded up, for "below ..." text)."""
+    exponent = math.floor(math.log10(abs(value))) - digits + 1
+    return sig(math.ceil(value / 10.0 ** exponent) * 10.0 ** exponent, digits)
 
 
 def percent(value: float) -> str:
@@ -86,8 +93,8 @@ def results_reference() -> str:
 
 def results_no_d2() -> str:
     tails = load("docs/data/paper_results.json")["scenarios"]["paper_sim_no_d2"]["tail_5s_max_abs"]
-    return (f"over the last 5 s: |beta| < {sig(tails['beta'], 2)} rad, |delta| < {sig(tails['delta'], 2)} rad/s, "
-            f"|d1 - d1_hat| < {sig(tails['d1'], 2)} rad/s^2\n")
+    return (f"over the last 5 s: |beta| < {upper(tails['beta'])} rad, |delta| < {upper(tails['delta'])} rad/s, "
+            f"|d1 - d1_hat| < {upper(tails['d1'])} rad/s^2\n")
 
 
 def results_d1_windows() -> str:
