@@ -38,7 +38,7 @@ class FasController(BlockSlave):
             VariableSpec("y_d", "output", 0.0, "Desired trajectory", "rad"),
             VariableSpec("y_d_dot", "output", 0.0, "First derivative of the desired trajectory", "rad/s"),
             VariableSpec("y_d_ddot", "output", 0.0, "Second derivative of the desired trajectory", "rad/s2"),
-            VariableSpec("r", "parameter", 12.0, "Controller design parameter r >= 1 (36)", "1/s"),
+            VariableSpec("r", "parameter", 12.0, "Controller design parameter r >= 1 (36)", "1/s", minimum=1.0),
             *physical_parameters(),
             VariableSpec("ref_amplitude", "parameter", 1.5, "Amplitude A of the reference filter input", "rad"),
             VariableSpec("ref_omega", "parameter", 0.6, "Frequency w of the reference filter input", "rad/s"),

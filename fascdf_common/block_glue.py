@@ -5,7 +5,10 @@ input-output structure (`output_dependencies`, `initial_dependencies`) and its n
 (`configure`, `do_step`, ...). This module holds everything about that which does not
 depend on the FMI version:
 
-- the declarations: `VariableSpec`, `ParameterError`, array element names;
+- the declarations: `VariableSpec`, `ParameterError`, array element names; a variable's
+  declared range (`min`/`max`) and, for a String parameter, the values it accepts (written
+  as a tool annotation: `<Choices>` under `fascdf`, whitespace-separated), so an importer
+  can check a value before it instantiates anything;
 - the units (`BASE_UNITS`, the `UnitDefinitions` element) and the GUID of a build;
 - the model structure: which inputs each output depends on, and which inputs and
   parameters each initial unknown depends on, as names (each version writes them as
@@ -47,10 +50,41 @@ class VariableSpec:
     start: float | int | str
     description: str
     unit: str | None = None
+    #: declared range (FMI `min`/`max`), where the model gives one: the master checks values against it
+    minimum: float | int | None = None
+    maximum: float | int | None = None
+    #: the values a String parameter accepts (an annotation: FMI has no string enumeration)
+    choices: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.choices is not None:
+            if self.kind is not str or self.start not in self.choices:
+                raise ValueError(f"{self.name}: choices are for String variables and must include the start value")
+            if any(not c or c.split() != [c] for c in self.choices):
+                raise ValueError(f"{self.name}: a choice must be a non-empty word without whitespace")
+        if (self.minimum is not None or self.maximum is not None) and self.kind not in (int, float):
+            raise ValueError(f"{self.name}: min/max are for Real and Integer variables")
 
     @property
     def kind(self) -> type:
         return type(self.start)
+
+
+#: the tool name of fascdf's variable annotations (FMI 2 `<Tool name>`, FMI 3 `<Annotation type>`)
+ANNOTATION_TOOL = "fascdf"
+
+
+def range_attributes(spec: VariableSpec) -> dict[str, str]:
+    """The `min`/`max` attributes of a variable's type element, in that order (FMI 2 and 3)."""
+    return {key: format(value, ".17g") for key, value in (("min", spec.minimum), ("max", spec.maximum))
+            if value is not None}
+
+
+def choices_element(spec: VariableSpec) -> Element:
+    """`<Choices>a b c</Choices>`: the content of fascdf's annotation of a String parameter."""
+    element = Element("Choices")
+    element.text = " ".join(spec.choices or ())
+    return element
 
 
 def array_names(base: str, shape: tuple[int, ...]) -> list[str]:

@@ -1,7 +1,8 @@
 """FMI 2 side of the fascdf FMU glue (pythonfmu), bundled identically in each FMU.
 
 `BlockSlave` registers a block's `VariableSpec`s with pythonfmu and writes what pythonfmu
-alone leaves out of the model description: units, `UnitDefinitions`, a `DefaultExperiment`
+alone leaves out of the model description: units, declared ranges (`min`/`max`), the values
+a String parameter accepts (an `Annotations` element), `UnitDefinitions`, a `DefaultExperiment`
 and a complete `ModelStructure` (`Outputs` with `dependencies`, `InitialUnknowns`). The
 version-neutral parts (declarations, structure, lifecycle) are in block_glue.
 """
@@ -15,11 +16,14 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Integer, Real, ScalarVariable, String
 
 from fascdf_common.block_glue import (
+    ANNOTATION_TOOL,
     BlockBehaviour,
     VariableSpec,
     build_guid,
+    choices_element,
     insert_after_cosimulation,
     model_structure,
+    range_attributes,
     unit_definitions,
 )
 
@@ -112,18 +116,26 @@ class BlockSlave(BlockBehaviour, Fmi2Slave):
             self.guid = guid
         root = super().to_xml({} if model_options is None else model_options)
         root.attrib.pop("generationDateAndTime", None)
-        self._add_units(root)
+        self._add_declarations(root)
         self._write_model_structure(root)
         return root
 
-    def _add_units(self, root: Element) -> None:
+    def _add_declarations(self, root: Element) -> None:
+        """Units, min/max and choices: <Real start=".." unit=".." min=".." max=".."/>, and
+        <Annotations><Tool name="fascdf"><Choices>a b</Choices></Tool></Annotations> last."""
         used = {s.unit for s in self.specs.values() if s.unit}
         if used:
             insert_after_cosimulation(root, unit_definitions(used))
         for scalar in root.find("ModelVariables"):
             spec = self.specs[scalar.get("name")]
+            type_element = scalar[0]  # Real, Integer or String
             if spec.unit:
-                scalar.find("Real").set("unit", spec.unit)
+                type_element.set("unit", spec.unit)
+            for key, value in range_attributes(spec).items():
+                type_element.set(key, value)
+            if spec.choices:
+                tool = SubElement(SubElement(scalar, "Annotations"), "Tool", name=ANNOTATION_TOOL)
+                tool.append(choices_element(spec))
 
     def _write_model_structure(self, root: Element) -> None:
         index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}  # 1-based, ModelVariables order

@@ -14,7 +14,8 @@ run of element specs `B[1..n]` / `B[1..n,1..m]` (same causality, Real, same unit
 ONE FMI 3 Float64 array `B` with `<Dimension>`s whose getter/setter read and write the
 elements in row-major order (the FMI 3 serialisation).
 
-What this adds to pythonfmu3's model description: units and `UnitDefinitions`, a
+What this adds to pythonfmu3's model description: units and `UnitDefinitions`, declared
+ranges (`min`/`max`), the values a String parameter accepts (an `Annotations` element), a
 `DefaultExperiment` (0 .. 30 s, 1e-4 s), the independent variable `time`, a complete
 `ModelStructure` (`Output`/`InitialUnknown` with `dependencies` as value references), a
 reproducible `instantiationToken` and no generation date.
@@ -38,12 +39,15 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variabi
 from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariable, String
 
 from fascdf_common.block_glue import (
+    ANNOTATION_TOOL,
     BlockBehaviour,
     VariableSpec,
     array_names,
     build_guid,
+    choices_element,
     insert_after_cosimulation,
     model_structure,
+    range_attributes,
     unit_definitions,
 )
 from fascdf_common.fmi2_slave import PAPER_EXPERIMENT, BlockSlave
@@ -86,7 +90,7 @@ def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str])
     """Fold each complete, consecutive run of Real element specs B[...] into one ArraySpec.
 
     A run qualifies if its names are exactly element_names(B, shape) in order, and all its
-    elements share causality and unit; anything else stays scalar (FMI 2 bracket names).
+    elements share causality, unit and range; anything else stays scalar (FMI 2 bracket names).
     The array's description is descriptions[B], else the first element's up to its first comma.
     """
     specs = list(specs)
@@ -113,7 +117,8 @@ def group_arrays(specs: Iterable[VariableSpec], descriptions: Mapping[str, str])
             if all(len(index) == rank for index in indices) else ()
         first = run[0]
         if (shape and [s.name for s in run] == array_names(base, shape)
-                and all(s.kind is float and s.causality == first.causality and s.unit == first.unit for s in run)):
+                and all(s.kind is float and s.causality == first.causality and s.unit == first.unit
+                        and (s.minimum, s.maximum) == (first.minimum, first.maximum) for s in run)):
             out.append(ArraySpec(base, shape, tuple(run), descriptions.get(base, first.description.split(",")[0])))
         else:
             out.extend(run)
@@ -298,6 +303,7 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
         root.attrib.pop("generationDateAndTime", None)
         self._exact_float_starts(root)
         self._add_units(root)
+        self._add_ranges_and_choices(root)
         self._write_model_structure(root)
         return root
 
@@ -314,6 +320,22 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
         if old is not None:
             root.remove(old)
         insert_after_cosimulation(root, unit_definitions({s.unit for s in self.specs.values() if s.unit} | {"s"}))
+
+    def _add_ranges_and_choices(self, root: Element) -> None:
+        """min/max after the other attributes of a scalar; choices as the first child:
+        <String ...><Annotations><Annotation type="fascdf"><Choices>a b</Choices></Annotation>
+        </Annotations><Start value=".."/></String> (the schema puts Annotations first)."""
+        for element in root.find("ModelVariables"):
+            name = element.get("name")
+            spec = self.arrays[name].elements[0] if name in self.arrays else self.specs.get(name)
+            if spec is None:  # time
+                continue
+            for key, value in range_attributes(spec).items():
+                element.set(key, value)
+            if spec.choices:
+                annotations = Element("Annotations")
+                SubElement(annotations, "Annotation", type=ANNOTATION_TOOL).append(choices_element(spec))
+                element.insert(0, annotations)
 
     def _write_model_structure(self, root: Element) -> None:
         vr_of: dict[str, int] = {}   # every value key (scalar name or array element) -> value reference

@@ -24,7 +24,8 @@ def physical_parameters() -> list[VariableSpec]:
 
 def disturbance_model_parameters(with_mu0: bool) -> list[VariableSpec]:
     """q and the exosystem (16) W, S (and mu0), default the paper's sinusoid (48)."""
-    specs = [VariableSpec("q", "parameter", 2, f"Dimension of the disturbance model (16), 1..{Q_MAX}")]
+    specs = [VariableSpec("q", "parameter", 2, f"Dimension of the disturbance model (16), 1..{Q_MAX}",
+                          minimum=1, maximum=Q_MAX)]
     for name in array_names("W", (Q_MAX, Q_MAX)):
         i, j = (int(k) for k in name[2:-1].split(","))
         specs.append(VariableSpec(name, "parameter", PAPER_W.get((i, j), 0.0),
@@ -90,7 +91,7 @@ def plant_interface(source: str) -> tuple[list[VariableSpec], list[VariableSpec]
         VariableSpec("y0", "parameter", 0.5, "Initial link angle y(0)", "rad"),
         VariableSpec("y_dot0", "parameter", -0.2, "Initial angular velocity y'(0)", "rad/s"),
         *disturbance_model_parameters(with_mu0=True),
-        VariableSpec("d2_shape", "parameter", "triangle", f"Shape of d2: {', '.join(D2_SHAPES)}"),
+        VariableSpec("d2_shape", "parameter", "triangle", f"Shape of d2: {', '.join(D2_SHAPES)}", choices=D2_SHAPES),
         VariableSpec("d2_amplitude", "parameter", 2.0, "Peak value of d2", "rad/s2"),
         VariableSpec("d2_frequency", "parameter", 2.0, "Frequency of d2", "Hz"),
     ]

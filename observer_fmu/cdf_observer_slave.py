@@ -51,11 +51,12 @@ class CdfObserver(BlockSlave):
             VariableSpec("d1_hat", "output", 0.0, "Estimate of d1: S mu_hat", "rad/s2"),
             VariableSpec("y_dot_hat", "output", 0.0, "Velocity estimate z2_hat - (sigma/a) y", "rad/s"),
             VariableSpec("alpha", "parameter", 2.0,
-                         "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
+                         "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s",
+                         minimum=1.0),  # alpha >= 1: Remark 4
             *physical_parameters(),
             *disturbance_model_parameters(with_mu0=False),
             VariableSpec("input_hold", "parameter", "extrapolate",
-                         f"How y is held over a step: {', '.join(INPUT_HOLDS)} (see README)"),
+                         f"How y is held over a step: {', '.join(INPUT_HOLDS)} (see README)", choices=INPUT_HOLDS),
             *(VariableSpec(n, "calculatedParameter", 0.0,
                            f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q") for n in GAINS),
         ]

@@ -86,7 +86,7 @@ class RigInterface(BlockSlave):
             VariableSpec("port", "parameter", 47800, "UDP port of the rig's real-time simulator"),
             VariableSpec("mode", "parameter", "lockstep",
                          "lockstep (each step waits for the rig to advance exactly h) or free (the rig runs on its own "
-                         "clock)"),
+                         "clock)", choices=protocol.MODES),
             VariableSpec("reply_timeout", "parameter", 0.02,
                          "Lockstep: repeat a request after this long without reply; free: oldest usable state "
                          "(round trip)", "s"),

@@ -288,8 +288,8 @@ def test_stepping_matches_fmi2(fmu_dir: Path, fmu3_dir: Path, tmp_path: Path, na
 def scenario_copy(folder: Path, plant_dir: Path, others_dir: Path, name: str = "paper_sim_d2") -> Path:
     """The repo's scenario with the plant's FMU from plant_dir and the others from others_dir."""
     text = (REPO / "scenarios" / f"{name}.toml").read_text()
-    text = text.replace('"../fmus/Manipulator.fmu"', f'"{plant_dir.as_posix()}/Manipulator.fmu"')
-    text = text.replace('"../fmus/', f'"{others_dir.as_posix()}/')
+    text = text.replace('"{fmus}/Manipulator.fmu"', f'"{plant_dir.as_posix()}/Manipulator.fmu"')
+    text = text.replace('"{fmus}/', f'"{others_dir.as_posix()}/')
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}.toml"
     target.write_text(text)
@@ -417,3 +417,17 @@ def test_fmu_error_reaches_the_master_with_its_message(fmu3_dir: Path, tmp_path:
     assert completed == "False 0"
     assert error.startswith("observer at t = 0 s: exitInitializationMode failed")
     assert "CdfObserver: invalid parameters: alpha must be" in error and "0.5" in error
+
+
+@pytest.mark.parametrize("name", FMU_NAMES)
+def test_fmi3_declares_the_fmi2_ranges_and_choices(fmu_dir: Path, fmu3_dir: Path, name: str) -> None:
+    """min/max and the accepted strings (the fascdf annotation) are the same in FMI 3 as in FMI 2."""
+    from fascdf.fmi.loader import read_interface
+
+    def declared(path: Path) -> dict[str, tuple]:
+        interface = read_interface(path, "test", name)
+        return {n: (v.minimum, v.maximum, v.choices) for n, v in interface.variables.items()
+                if v.minimum is not None or v.maximum is not None or v.choices is not None}
+
+    two, three = declared(fmu_dir / f"{name}.fmu"), declared(fmu3_dir / f"{name}.fmu")
+    assert three == two and two

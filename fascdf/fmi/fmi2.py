@@ -17,6 +17,7 @@ from fascdf.fmi.model import (
     FmuInterface,
     Variable,
     complete_dependencies,
+    declared_choices,
     dependency_table,
     optional_number,
 )
@@ -27,12 +28,14 @@ from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
 def read_fmi2_interface(path: Path, md: Any) -> FmuInterface:
     """The FmuInterface of an FMI 2.0 Co-Simulation FMU (md: fmpy's model description)."""
     variables = {}
+    choices = declared_choices(path)
     for v in md.modelVariables:
         variables[v.name] = Variable(
             name=v.name, value_reference=v.valueReference, type=v.type, causality=v.causality,
             variability=v.variability, unit=v.unit or (v.declaredType.unit if v.declaredType else None),
             start=v.start, description=v.description or "",
-            minimum=optional_number(v.min), maximum=optional_number(v.max))
+            minimum=optional_number(v.min), maximum=optional_number(v.max),
+            nominal=optional_number(v.nominal), choices=choices.get(v.name))
     outputs_deps = dependency_table(md.outputs, variables)
     initial_deps = dependency_table(md.initialUnknowns, variables)
     complete_dependencies(variables, outputs_deps, initial_deps)

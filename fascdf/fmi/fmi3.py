@@ -32,6 +32,7 @@ from fascdf.fmi.model import (
     FmuInterface,
     Variable,
     complete_dependencies,
+    declared_choices,
     dependency_table,
     optional_number,
 )
@@ -64,12 +65,14 @@ def read_fmi3_interface(path: Path, md: Any, where: str, field_name: str) -> Fmu
                             "(an array element and a scalar?)", "rename one of them in the model")
         variables[variable.name] = variable
 
+    choices = declared_choices(path)
     for v in md.modelVariables:
         kind = MASTER_TYPE.get(v.type, v.type)
         unit = v.unit or (getattr(v.declaredType, "unit", None) if v.declaredType else None)
         common = dict(value_reference=v.valueReference, type=kind, causality=v.causality,
                       variability=v.variability, unit=unit, description=v.description or "",
-                      minimum=optional_number(v.min), maximum=optional_number(v.max))
+                      minimum=optional_number(v.min), maximum=optional_number(v.max),
+                      nominal=optional_number(getattr(v, "nominal", None)), choices=choices.get(v.name))
         if not v.dimensions:
             add(Variable(name=v.name, start=v.start, fmi_type=v.type, **common))
             keys_of[v.name] = [v.name]

@@ -1,10 +1,15 @@
 """The version-neutral view of an FMU that the master works with (FMI 2.0 and 3.0)."""
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
+
+#: tool name of fascdf's variable annotations (fascdf_common.block_glue.ANNOTATION_TOOL)
+ANNOTATION_TOOL = "fascdf"
 
 
 @dataclass(frozen=True)
@@ -19,6 +24,10 @@ class Variable:
     description: str
     minimum: float | None = None
     maximum: float | None = None
+    #: FMI `nominal` of a Real (None where the FMU declares none: FMI's default is 1)
+    nominal: float | None = None
+    #: the values a String accepts, where the FMU declares them (fascdf's `<Choices>` annotation)
+    choices: tuple[str, ...] | None = None
     #: FMI 3 only (None for FMI 2): the declared type (Float64, Int32, ...) and, for an element
     #: of an array (name "W[1,2]"), its row-major index in the array at value_reference.
     fmi_type: str | None = field(default=None, repr=False)
@@ -53,6 +62,26 @@ class FmuInterface:
 def optional_number(value: Any) -> float | None:
     """A numeric attribute of a model description, None where it is absent."""
     return None if value in (None, "") else float(value)
+
+
+def declared_choices(path: Path) -> dict[str, tuple[str, ...]]:
+    """Variable name -> the values it accepts, from fascdf's annotation (fmpy does not read
+    variable annotations): FMI 2 `<Annotations><Tool name="fascdf"><Choices>a b</Choices>`,
+    FMI 3 `<Annotations><Annotation type="fascdf"><Choices>`. Empty for other FMUs."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        return {}
+    variables = root.find("ModelVariables")
+    out: dict[str, tuple[str, ...]] = {}
+    for variable in variables if variables is not None else ():
+        for tool in variable.findall("Annotations/*"):
+            if ANNOTATION_TOOL in (tool.get("name"), tool.get("type")):
+                choices = tool.find("Choices")
+                if choices is not None and choices.text and choices.text.split():
+                    out[variable.get("name")] = tuple(choices.text.split())
+    return out
 
 
 def complete_dependencies(variables: dict[str, Variable], outputs_deps: dict[str, tuple[str, ...]],

@@ -71,6 +71,11 @@ static const char *type_element(mc_type type)
     return "Real";
 }
 
+/* Declared ranges and the values a String parameter accepts, as the Python glue writes them
+ * (fascdf_common/block_glue.py: VariableSpec minimum/maximum/choices). */
+static const struct { int vr; const char *min; const char *max; } RANGES[] = { { VR_q, "1", "4" } };
+static const struct { int vr; const char *choices; } CHOICES[] = { { VR_d2_shape, "triangle square sine none" } };
+
 static void base_unit_exponent(const char *name, int exponent)
 {
     if (exponent != 0) {
@@ -165,7 +170,21 @@ int main(int argc, char **argv)
         if (v->unit != NULL) {
             attribute("unit", v->unit);
         }
-        printf("/>\n\t\t</ScalarVariable>\n");
+        for (k = 0; k < (int)(sizeof RANGES / sizeof RANGES[0]); ++k) {
+            if (RANGES[k].vr == vr) {
+                attribute("min", RANGES[k].min);
+                attribute("max", RANGES[k].max);
+            }
+        }
+        printf("/>\n");
+        for (k = 0; k < (int)(sizeof CHOICES / sizeof CHOICES[0]); ++k) {
+            if (CHOICES[k].vr == vr) {
+                printf("\t\t\t<Annotations>\n\t\t\t\t<Tool name=\"fascdf\">\n\t\t\t\t\t<Choices>");
+                put_escaped(CHOICES[k].choices);
+                printf("</Choices>\n\t\t\t\t</Tool>\n\t\t\t</Annotations>\n");
+            }
+        }
+        printf("\t\t</ScalarVariable>\n");
     }
     printf("\t</ModelVariables>\n");
 
