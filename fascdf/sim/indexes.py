@@ -2,8 +2,10 @@
 
 Grammar (a subset of Python expressions, checked node by node; nothing is eval'ed):
 numbers, `dt` (the spacing of the samples), signals `component.variable` (array
-elements `observer.mu_hat[1]`), + - * / **, unary -, and the functions
-rmse, mean, sum, max, min, abs, sqrt. Samples are those at t_i = t0 + i dt, i = 1..N
+elements `observer.mu_hat[1]`), + - * / **, unary -, the functions
+rmse, mean, sum, max, min, abs, sqrt, and `last(x, SECONDS)`: the samples of the last SECONDS
+of the run (`max(abs(last(controller.beta, 5)))` is the largest |beta| over the last 5 s).
+Samples are those at t_i = t0 + i dt, i = 1..N
 (the initial point is not a sample, docs/paper-notes.md, C5), so G_u = T* sum u_i^2 is `dt * sum(controller.u ** 2)`.
 """
 from __future__ import annotations
@@ -26,7 +28,11 @@ OPERATORS = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply, ast.D
 
 
 class IndexExpressionError(ValueError):
-    pass
+    """An expression that cannot be evaluated; `missing` is the signal it needs and lacks."""
+
+    def __init__(self, message: str, missing: str | None = None) -> None:
+        super().__init__(message)
+        self.missing = missing
 
 
 def _signal_name(node: ast.AST) -> str | None:
@@ -67,7 +73,7 @@ def evaluate_array(expression: str, signals: Mapping[str, np.ndarray], dt: float
         name = _signal_name(node)
         if name is not None:
             if name not in signals:
-                raise IndexExpressionError(f"{expression!r} uses {name}, which is not recorded")
+                raise IndexExpressionError(f"{expression!r} uses {name}, which is not recorded", missing=name)
             return signals[name]
         if isinstance(node, ast.Expression):
             return walk(node.body)
@@ -83,10 +89,29 @@ def evaluate_array(expression: str, signals: Mapping[str, np.ndarray], dt: float
         if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in FUNCTIONS
                 and len(node.args) == 1 and not node.keywords):
             return FUNCTIONS[node.func.id](np.asarray(walk(node.args[0])))
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "last":
+            return last_seconds(node, walk, dt, expression)
         raise IndexExpressionError(f"{expression!r}: {ast.dump(node)[:40]}... is not allowed in an index "
-                                   f"(use signals, numbers, dt, + - * / **, {', '.join(FUNCTIONS)})")
+                                   f"(use signals, numbers, dt, + - * / **, {', '.join(FUNCTIONS)}, last)")
 
     return walk(_parse(expression))
+
+
+def last_seconds(node: ast.Call, walk: Callable[[ast.AST], np.ndarray | float], dt: float,
+                 expression: str) -> np.ndarray:
+    """last(x, SECONDS): the last round(SECONDS / dt) samples of x (all of them if the run is shorter)."""
+    seconds = node.args[1] if len(node.args) == 2 else None
+    if (node.keywords or not isinstance(seconds, ast.Constant) or isinstance(seconds.value, bool)
+            or not isinstance(seconds.value, (int, float)) or not seconds.value > 0):
+        raise IndexExpressionError(f"{expression!r}: last() takes a signal and a number of seconds > 0, "
+                                   "e.g. last(controller.beta, 5)")
+    values = np.asarray(walk(node.args[0]))
+    if values.ndim != 1:
+        raise IndexExpressionError(f"{expression!r}: last() takes a signal, not a number")
+    if not dt > 0:
+        return values
+    count = max(1, round(seconds.value / dt))
+    return values[-count:]
 
 
 def evaluate(expression: str, signals: Mapping[str, np.ndarray], dt: float) -> float:

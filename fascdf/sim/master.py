@@ -2,7 +2,9 @@
 
 Knows nothing about the blocks: it follows the schedule derived from the FMUs' model
 structure (fascdf.schedule). Time is the integer count k of communication steps;
-t_k = start + k h is computed, never accumulated.
+t_k = start + k h is computed, never accumulated. After every step each output read is
+checked against its divergence bound (fascdf.sim.bounds: one array, computed before the
+run); leaving it, or becoming non-finite, stops the run with status `diverged`.
 """
 from __future__ import annotations
 
@@ -21,9 +23,19 @@ import numpy as np
 from fascdf.errors import SimulationError
 from fascdf.fmi.loader import open_instance
 from fascdf.fmi.status import FmiCallError, InstanceBase
+from fascdf.sim.bounds import bound_origin, slot_bounds
 from fascdf.sim.system import System
 
 ProgressCallback = Callable[[int, int], None]
+
+
+#: How a run ended: reached its stop time; left a divergence bound (or became non-finite);
+#: an FMU call failed; stopped by Ctrl-C or SIGTERM.
+RUN_STATUSES = ("completed", "diverged", "failed", "interrupted")
+
+
+class DivergenceError(SimulationError):
+    """An output left its divergence bound, or became non-finite."""
 
 
 @dataclass
@@ -36,6 +48,12 @@ class RunResult:
     wall_time: float
     warnings: list[str] = field(default_factory=list)
     realtime: dict[str, float] | None = None   # pacing statistics of a --realtime run
+    status: str | None = None    # one of RUN_STATUSES (None: "completed" or "failed" from `completed`)
+    signal_number: int | None = None   # the signal that interrupted the run (SIGINT, SIGTERM)
+
+    def __post_init__(self) -> None:
+        if self.status is None:
+            self.status = "completed" if self.completed else "failed"
 
 
 @dataclass
@@ -54,6 +72,8 @@ class _Plan:
     output_names: list[str]
     first_slot: int
     end_slot: int
+    bounds: list[float]                    # divergence bound of each output, in slot order
+    limit: float                           # the smallest of them: one comparison per step when all is well
 
 
 def run_system(system: System, progress: ProgressCallback | None = None,
@@ -73,6 +93,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
             if (component, variable) in needed:
                 slot_of[(component, variable)] = len(slot_of)
     current = [0.0] * len(slot_of)
+    bounds = slot_bounds(system, list(slot_of))
     record_slots = [slot_of[tuple(n.split(".", 1))] for n in system.recorded]
     interval = system.scenario.record_interval
     n_rows = system.steps // interval + 1
@@ -84,6 +105,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     steps_done = 0
     rows = 0
     error: str | None = None
+    status = "failed"
     completed = False
     t_wall = clock.perf_counter()
     h, start = system.step, system.start_time
@@ -96,7 +118,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
             except FmiCallError as failure:
                 raise SimulationError(name, "", start, f"instantiation failed ({_messages(failure)})") from None
         _initialise(system, instances, slot_of, current)
-        plans = _plans(system, instances, slot_of)
+        _check_bounds(system, list(slot_of), current, bounds, 0, len(current), start)
+        plans = _plans(system, instances, slot_of, bounds)
         times[0] = start
         samples[0] = [current[s] for s in record_slots]
         rows = 1
@@ -123,9 +146,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
                 except FmiCallError as failure:
                     raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
                 out = plan.out_values[:]
-                if not math.isfinite(sum(out)):
-                    name, value = next((n, v) for n, v in zip(plan.output_names, out) if not math.isfinite(v))
-                    raise SimulationError(instance.name, name, t + h, f"became {value}")
+                if out and (not math.isfinite(sum(out)) or max(out) > plan.limit or min(out) < -plan.limit):
+                    _check_bounds(system, plan.output_names, out, plan.bounds, 0, len(out), t + h, instance.name)
                 current[plan.first_slot:plan.end_slot] = out
             steps_done = k + 1
             if steps_done % interval == 0:
@@ -135,10 +157,16 @@ def run_system(system: System, progress: ProgressCallback | None = None,
             if progress is not None and steps_done % progress_every == 0:
                 progress(steps_done, system.steps)
         completed = True
+        status = "completed"
+    except DivergenceError as failure:
+        error = f"diverged: {failure}"
+        status = "diverged"
     except SimulationError as failure:
         error = str(failure)
     except KeyboardInterrupt:
-        error = f"interrupted (Ctrl-C) at t = {start + steps_done * h:.6g} s"
+        how = "SIGTERM" if stop_request.signal_number == signal.SIGTERM else "Ctrl-C"
+        error = f"interrupted ({how}) at t = {start + steps_done * h:.6g} s"
+        status = "interrupted"
     finally:
         stop_request.restore()
         for instance in instances.values():
@@ -151,7 +179,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         progress(steps_done, system.steps)
     wall = clock.perf_counter() - t_wall
     signals = {name: samples[:rows, i] for i, name in enumerate(system.recorded)}
-    result = RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings))
+    result = RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings),
+                       status=status, signal_number=stop_request.signal_number)
     for name, instance in instances.items():  # what the FMUs warned about (e.g. a degraded rig link)
         result.warnings += [f"{name}: {m[len('[Warning] '):]}" for m in instance.messages if m.startswith("[Warning] ")]
     if realtime:
@@ -208,29 +237,36 @@ class Pacer:
         }
 
 
+#: the signals that stop a run cleanly: Ctrl-C, and SIGTERM (what `kill` and service managers send)
+STOP_SIGNALS = tuple(s for s in (signal.SIGINT, getattr(signal, "SIGTERM", None)) if s is not None)
+
+
 class _StopRequest:
-    """Ctrl-C during a run sets a flag that the loop checks between steps.
+    """Ctrl-C or SIGTERM during a run sets a flag that the loop checks between steps.
 
     A KeyboardInterrupt raised inside an FMU's Python code would make pythonfmu report
     fmi2Fatal; the flag lets every FMU finish its step and the run stop cleanly. A second
-    Ctrl-C interrupts at once.
+    signal interrupts at once.
     """
 
     def __init__(self) -> None:
         self.requested = False
-        self._previous = None
+        self.signal_number: int | None = None
+        self._previous: dict[int, object] = {}
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
+            for number in STOP_SIGNALS:
+                self._previous[number] = signal.signal(number, self._handle)
 
     def _handle(self, signum: int, frame: object) -> None:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
+        self.signal_number = signum
 
     def restore(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        for number, previous in self._previous.items():
+            signal.signal(number, previous)
+        self._previous = {}
 
 
 def _messages(failure: FmiCallError) -> str:
@@ -282,7 +318,27 @@ def _initialise(system: System, instances: dict[str, InstanceBase], slot_of: dic
         raise SimulationError(failure.instance, "", start, f"{failure.function} failed ({_messages(failure)})") from None
 
 
-def _plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int]) -> list[_Plan]:
+def _check_bounds(system: System, names: list, values: list[float], bounds: list[float], first: int, end: int,
+                  t: float, component: str | None = None) -> None:
+    """Raise DivergenceError for the first value outside its bound (names: output names of
+    `component`, or (component, output) slots)."""
+    for name, value, bound in zip(names[first:end], values[first:end], bounds[first:end]):
+        if -bound <= value <= bound:
+            continue
+        owner, variable = (component, name) if component is not None else name
+        if not math.isfinite(value):
+            problem = f"became {value}"
+        else:
+            problem = (f"reached {value:.6g}, outside its divergence bound +-{bound:.6g} "
+                       f"({bound_origin(system, owner, variable)})")
+        raise DivergenceError(owner, variable, t, f"{problem}; likely cause: the loop is numerically unstable "
+                              f"at this step (h = {system.step:g} s too coarse for the gains) or for these "
+                              "parameters; try a smaller --step or milder gains, or raise the bound in the "
+                              "scenario's [divergence] if such values are genuine")
+
+
+def _plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int],
+           bounds: list[float]) -> list[_Plan]:
     plans = []
     for name in system.schedule.step_order:
         instance = instances[name]
@@ -294,6 +350,7 @@ def _plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tup
         output_names = [v for (c, v) in slot_of if c == name]  # contiguous slots, in order
         out_vrs, out_values, n_out = instance.real_buffers(output_names)
         first = slot_of[(name, output_names[0])] if output_names else 0
+        own = bounds[first:first + len(output_names)]
         plans.append(_Plan(instance, in_vrs, in_values, n_in, held, direct, out_vrs, out_values, n_out,
-                           output_names, first, first + len(output_names)))
+                           output_names, first, first + len(output_names), own, min(own, default=math.inf)))
     return plans

@@ -1,5 +1,7 @@
-"""Writing a run's results: signals.csv, metrics.json, figures/. Every file is written to a
-temporary name and renamed, so an interrupted run never leaves a complete-looking file."""
+"""A run's results: signals.csv, metrics.json, figures/ (written), and a results folder read
+back (`fascdf plot`, `fascdf compare`). Every file is written to a temporary name and
+renamed, and the folder as a whole is placed by fascdf.sim.run_folder, so an interrupted run
+never leaves a complete-looking file or folder."""
 from __future__ import annotations
 
 import json
@@ -8,9 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from fascdf.errors import UserError
 from fascdf.files import atomic_write, atomic_writer
-from fascdf.sim.figures import save_figure
-from fascdf.sim.indexes import IndexExpressionError, evaluate, evaluate_array
+from fascdf.sim import figures
+from fascdf.sim.indexes import IndexExpressionError, evaluate, signals_used
 from fascdf.sim.master import RunResult
 from fascdf.sim.system import System
 
@@ -49,7 +52,9 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
         "run": {
             "scenario": system.scenario.name,
             "scenario_file": str(system.scenario.path),
+            "description": system.scenario.description,
             "overrides": system.overrides,
+            "parameters": system.parameters,
             "fmus": {name: {"path": str(i.path), "sha256": i.sha256} for name, i in system.interfaces.items()},
             "start_time": system.start_time,
             "stop_time": system.stop_time,
@@ -60,9 +65,11 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
             "wall_time_s": result.wall_time,
             "real_time_factor": simulated / result.wall_time if result.wall_time > 0 else None,
             "completed": result.completed,
+            "status": result.status,
             "error": result.error,
             "warnings": result.warnings,
             "realtime": result.realtime,
+            "figures": system.scenario.figure_specs,
         },
     }
 
@@ -71,29 +78,59 @@ def write_metrics(path: Path, document: dict[str, Any]) -> None:
     atomic_write(path, json.dumps(document, indent=2) + "\n")
 
 
-def write_figures(folder: Path, system: System, result: RunResult) -> list[Path]:
-    """One PNG per [[figures]] entry of the scenario (title, y label with units, curves)."""
-    import matplotlib
+def write_figures(folder: Path, system: System, result: RunResult, fmt: str | None = None,
+                  dpi: float = figures.RUN_DPI) -> list[Path]:
+    """One file per [[figures]] entry of the scenario (fascdf.sim.figures, as `fascdf plot` draws them)."""
+    run = figures.PlottedRun(system.scenario.name, result.times, result.signals)
+    return figures.write_figures(folder, system.scenario.figure_specs, [run], fmt, dpi)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    written = []
-    for spec in system.scenario.figure_specs:
-        fig, ax = plt.subplots(figsize=(7, 3.2), dpi=110)
-        for curve in spec["curves"]:
-            try:
-                values = np.broadcast_to(evaluate_array(curve["expression"], result.signals), result.times.shape)
-            except IndexExpressionError:
-                continue
-            ax.plot(result.times, values, label=curve.get("label", curve["expression"]),
-                    linewidth=1.0, linestyle=curve.get("style", "-"))
-        ax.set_title(spec["title"])
-        ax.set_xlabel("time t [s]")
-        ax.set_ylabel(spec["ylabel"])
-        ax.grid(True, alpha=0.3)
-        if len(spec["curves"]) > 1:
-            ax.legend(loc="best", fontsize=8)
-        fig.tight_layout()
-        written.append(save_figure(fig, folder / spec["file"]))
-    return written
+def read_metrics(folder: Path) -> dict[str, Any]:
+    """metrics.json of a results folder; UserError naming the folder when it is not one."""
+    path = Path(folder) / "metrics.json"
+    if Path(folder).is_file():
+        raise UserError(folder, "", "is a file, not a results folder", "give a folder written by `fascdf run`")
+    try:
+        document = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise UserError(path, "", "no metrics.json here", "give a folder written by `fascdf run`") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise UserError(path, "", f"not readable JSON ({error})", "rerun `fascdf run`") from None
+    if not isinstance(document, dict) or not isinstance(document.get("run"), dict):
+        raise UserError(path, "run", "missing: not written by `fascdf run`", "give a folder written by `fascdf run`")
+    return document
+
+
+def read_signals(folder: Path, names: list[str] | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """time and the named columns (all if None) of a results folder's signals.csv."""
+    path = Path(folder) / "signals.csv"
+    try:
+        with open(path) as handle:
+            header = handle.readline().strip().split(",")
+    except OSError as error:
+        raise UserError(path, "", f"cannot read it ({error.strerror})", "rerun `fascdf run`") from None
+    if not header or header[0] != "time":
+        raise UserError(path, "header", "the first column is not time", "give a signals.csv written by `fascdf run`")
+    wanted = header[1:] if names is None else [n for n in header[1:] if n in names]
+    columns = [0, *(header.index(n) for n in wanted)]
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, usecols=columns, ndmin=2)
+    except ValueError as error:
+        raise UserError(path, "", f"not a table of numbers ({error})", "rerun `fascdf run`") from None
+    return table[:, 0], {name: table[:, i] for i, name in enumerate(wanted, start=1)}
+
+
+def read_run(folder: Path, label: str | None = None) -> tuple[dict[str, Any], figures.PlottedRun]:
+    """A results folder as (metrics, the run with the signals its figures need)."""
+    metrics = read_metrics(folder)
+    specs = metrics["run"].get("figures") or []
+    needed = sorted({name for spec in specs for curve in spec["curves"] for name in _used(curve["expression"])})
+    times, signals = read_signals(folder, needed)
+    return metrics, figures.PlottedRun(label or str(metrics["run"].get("scenario", Path(folder).name)), times, signals)
+
+
+def _used(expression: str) -> list[str]:
+    try:
+        return signals_used(expression)
+    except IndexExpressionError:
+        return []

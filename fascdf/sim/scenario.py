@@ -1,4 +1,5 @@
-"""Scenario files (TOML): components, parameters, wiring, experiment, recording, indexes.
+"""Scenario files (TOML): components, parameters, wiring, experiment, recording, indexes,
+figures, divergence bounds and expectations.
 
 A scenario is data. A case file can extend a base and give only what differs:
 
@@ -15,7 +16,7 @@ Example (scenarios/paper_sim_d2.toml):
     step = 1e-4
 
     [components.plant]
-    fmu = "../fmus/Manipulator.fmu"
+    fmu = "{fmus}/Manipulator.fmu"     # the project's built FMUs (fascdf.sim.locations), or a path
     parameters = { d2_shape = "triangle" }
 
     connections = ["plant.y -> observer.y", ...]
@@ -26,6 +27,15 @@ Example (scenarios/paper_sim_d2.toml):
 
     [indexes]
     rmse_beta = "rmse(controller.beta)"
+
+    [divergence]           # a run whose signals leave these bounds stops as `diverged`
+    factor = 1e10          # |x| > factor * scale, scale = nominal (1 if undeclared) or declared range
+    bounds = { "controller.u" = 1e4 }   # absolute bounds of named outputs
+
+    [expect]               # what `fascdf check` requires (fascdf.sim.expectations)
+    rmse_beta = "< 0.05"
+
+    [[figures]]            # file (.png, .pdf, .svg), title, ylabel, curves, zoom (seconds)
 """
 from __future__ import annotations
 
@@ -37,7 +47,16 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
+from fascdf.sim.expectations import Expectation, parse_expectations
+from fascdf.sim.locations import find_named_scenario, resolve_fmu_reference
+from fascdf.sim.locations import resolve_scenario as resolve_scenario  # re-exported: callers import it from here
 
+#: |signal| > DEFAULT_DIVERGENCE_FACTOR * its scale stops a run as diverged. The paper
+#: scenarios' signals stay below 5 (nominal 1); an exploding run passes 1e10 early (alpha =
+#: 3e4 at 1e-3 s: at 0.94 s, on its way to 1e241), while a stable run's largest peaking
+#: measured here (alpha = 1e4 at 1e-3 s: 1.7e9 in the first step) stays below it.
+DEFAULT_DIVERGENCE_FACTOR = 1e10
+FIGURE_FORMATS = (".png", ".pdf", ".svg")
 NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 REFERENCE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\.([^\s].*?)\s*$")
 CONNECTION = re.compile(r"^\s*(\S+)\s*->\s*(\S+)\s*$")
@@ -74,6 +93,9 @@ class Scenario:
     record_interval: int
     indexes: dict[str, str]
     figure_specs: list[dict[str, Any]] = field(default_factory=list)
+    divergence_factor: float = DEFAULT_DIVERGENCE_FACTOR
+    divergence_bounds: dict[str, float] = field(default_factory=dict)   # "component.output" -> bound
+    expectations: list[Expectation] = field(default_factory=list)
 
 
 def split_reference(text: str, where: str, field_name: str) -> tuple[str, str]:
@@ -101,8 +123,9 @@ def _number(table: dict[str, Any], key: str, where: str, section: str) -> float:
     return value
 
 
-#: Keys a scenario never takes from the one it extends: each file names and describes itself.
-NOT_INHERITED = ("name", "description")
+#: Keys a scenario never takes from the one it extends: each file names and describes itself,
+#: and states its own expectations (a base's measured numbers are not the case's).
+NOT_INHERITED = ("name", "description", "expect")
 
 
 def merge_tables(base: dict[str, Any], case: dict[str, Any]) -> dict[str, Any]:
@@ -120,8 +143,10 @@ def merge_tables(base: dict[str, Any], case: dict[str, Any]) -> dict[str, Any]:
 def read_scenario_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     """The TOML table of a scenario with its `extends` chain applied.
 
-    `extends = "paper_sim_d2.toml"` names the base scenario (relative to this file); the
-    FMU paths of every file are resolved relative to the file that gives them."""
+    `extends = "paper_sim_d2.toml"` names the base scenario: a path relative to this file,
+    else a scenario name on the search path (fascdf.sim.locations), so a copied case still
+    finds its base. The FMU references of every file are resolved relative to the file that
+    gives them (or `{fmus}/`: the project's built FMUs)."""
     where = str(path)
     if not path.is_file():
         raise UserError(where, "", "scenario file does not exist", "check the path")
@@ -131,9 +156,9 @@ def read_scenario_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, A
         raise UserError(where, "", f"not valid TOML ({error})", "fix the syntax") from None
     components = data.get("components")
     if isinstance(components, dict):
-        for table in components.values():
+        for name, table in components.items():
             if isinstance(table, dict) and isinstance(table.get("fmu"), str):
-                table["fmu"] = str((path.parent / table["fmu"]).resolve())
+                table["fmu"] = str(resolve_fmu_reference(table["fmu"], path.parent, where, f"components.{name}.fmu"))
     base_name = data.pop("extends", None)
     if base_name is None:
         return data
@@ -141,13 +166,17 @@ def read_scenario_table(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, A
         raise UserError(where, "extends", f"must be the file name of a scenario, got {base_name!r}",
                         'e.g. extends = "paper_sim_d2.toml"')
     base_path = (path.parent / base_name).resolve()
+    if not base_path.is_file() and Path(base_name).name == base_name:
+        found = find_named_scenario(base_name, exclude=path)
+        base_path = found.resolve() if found is not None else base_path
     if base_path in (*chain, path.resolve()):
         cycle = " -> ".join(p.name for p in (*chain, path.resolve(), base_path))
         raise UserError(where, "extends", f"scenarios extend each other in a cycle ({cycle})",
                         "let the base scenario extend nothing")
     if not base_path.is_file():
-        raise UserError(where, "extends", f"the base scenario {base_path} does not exist",
-                        "give a path relative to this scenario file")
+        raise UserError(where, "extends", f"the base scenario {base_name} is neither beside this file nor a "
+                        "scenario on the search path", "give a path relative to this scenario file, or the name "
+                        "of a scenario that `fascdf scenarios` lists")
     base = read_scenario_table(base_path, (*chain, path.resolve()))
     for key in NOT_INHERITED:
         base.pop(key, None)
@@ -159,7 +188,8 @@ def load_scenario(path: Path) -> Scenario:
     UserError naming the field."""
     where = str(path)
     data = read_scenario_table(path)
-    known = {"name", "description", "experiment", "components", "connections", "record", "indexes", "figures"}
+    known = {"name", "description", "experiment", "components", "connections", "record", "indexes", "figures",
+             "divergence", "expect"}
     for key in data:
         if key not in known:
             raise UserError(where, key, "unknown section", f"use one of {', '.join(sorted(known | {'extends'}))}")
@@ -218,14 +248,38 @@ def load_scenario(path: Path) -> Scenario:
     if not (isinstance(indexes, dict) and all(isinstance(v, str) for v in indexes.values())):
         raise UserError(where, "indexes", "must be a table of name = \"expression\"")
     figure_specs = _figures(data.get("figures", []), where)
+    factor, bounds = _divergence(data.get("divergence", {}), where)
+    expectations = parse_expectations(data.get("expect", {}), indexes, where)
     return Scenario(path=path, name=str(data.get("name", path.stem)), description=str(data.get("description", "")),
                     components=components, connections=connections, start_time=start, stop_time=stop,
                     step=step, record_signals=signals, record_interval=interval, indexes=dict(indexes),
-                    figure_specs=figure_specs)
+                    figure_specs=figure_specs, divergence_factor=factor, divergence_bounds=bounds,
+                    expectations=expectations)
+
+
+def _divergence(table: Any, where: str) -> tuple[float, dict[str, float]]:
+    """[divergence]: factor (> 0; inf switches the check off) and bounds = {"c.x" = bound}."""
+    if not isinstance(table, dict):
+        raise UserError(where, "divergence", "must be a table", "e.g. [divergence] factor = 1e10")
+    unknown = set(table) - {"factor", "bounds"}
+    if unknown:
+        raise UserError(where, f"divergence.{sorted(unknown)[0]}", "unknown key", "use factor and bounds")
+    factor = table.get("factor", DEFAULT_DIVERGENCE_FACTOR)
+    if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not factor > 0:
+        raise UserError(where, "divergence.factor", f"must be a number > 0 (inf: no check), got {factor!r}")
+    bounds = table.get("bounds", {})
+    if not isinstance(bounds, dict):
+        raise UserError(where, "divergence.bounds", "must be a table", '{ "controller.u" = 1e4 }')
+    for key, bound in bounds.items():
+        split_reference(key, where, f"divergence.bounds.{key}")
+        if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not bound > 0:
+            raise UserError(where, f"divergence.bounds.{key}", f"must be a number > 0, got {bound!r}")
+    return float(factor), {key: float(bound) for key, bound in bounds.items()}
 
 
 def _figures(items: Any, where: str) -> list[dict[str, Any]]:
-    """[[figures]] tables: file, title, ylabel and curves = [{expression, label}]."""
+    """[[figures]] tables: file (.png, .pdf or .svg), title, ylabel, curves = [{expression,
+    label, style}] and optionally zoom = SECONDS (a second panel with the last seconds)."""
     if not isinstance(items, list):
         raise UserError(where, "figures", "must be an array of tables ([[figures]])")
     specs = []
@@ -234,14 +288,23 @@ def _figures(items: Any, where: str) -> list[dict[str, Any]]:
         if not isinstance(item, dict):
             raise UserError(where, field_name, "must be a table with file, title, ylabel, curves")
         file = _require(item, "file", str, where, f"{field_name}.file")
-        if "/" in file or not file.endswith(".png"):
-            raise UserError(where, f"{field_name}.file", f"{file!r} must be a plain name ending in .png")
+        if "/" in file or "\\" in file or Path(file).suffix not in FIGURE_FORMATS:
+            raise UserError(where, f"{field_name}.file", f"{file!r} must be a plain file name ending in "
+                            f"{', '.join(FIGURE_FORMATS)}", 'e.g. file = "fig3_tracking_error.png"')
+        unknown = set(item) - {"file", "title", "ylabel", "curves", "zoom"}
+        if unknown:
+            raise UserError(where, f"{field_name}.{sorted(unknown)[0]}", "unknown key",
+                            "use file, title, ylabel, curves and zoom")
+        zoom = item.get("zoom")
+        if zoom is not None and (isinstance(zoom, bool) or not isinstance(zoom, (int, float)) or not zoom > 0):
+            raise UserError(where, f"{field_name}.zoom", f"must be a number of seconds > 0, got {zoom!r}")
         curves = _require(item, "curves", list, where, f"{field_name}.curves")
         for j, curve in enumerate(curves):
             if not (isinstance(curve, dict) and isinstance(curve.get("expression"), str)):
                 raise UserError(where, f"{field_name}.curves[{j}]", "must be {expression = \"...\", label = \"...\"}")
         specs.append({"file": file, "title": _require(item, "title", str, where, f"{field_name}.title"),
-                      "ylabel": _require(item, "ylabel", str, where, f"{field_name}.ylabel"), "curves": curves})
+                      "ylabel": _require(item, "ylabel", str, where, f"{field_name}.ylabel"), "curves": curves,
+                      "zoom": None if zoom is None else float(zoom)})
     return specs
 
 
@@ -258,14 +321,3 @@ def check_time_grid(start: float, stop: float, step: float, where: str) -> int:
         raise UserError(where, "experiment.step", f"{stop - start} s is not a whole number of {step} s steps "
                         f"({steps:.6g})", "choose a step that divides stop_time - start_time")
     return count
-
-
-def resolve_scenario(text: str) -> Path:
-    """A path, or the name of a scenario in ./scenarios (paper_sim_d2 -> scenarios/paper_sim_d2.toml)."""
-    path = Path(text)
-    if path.is_file():
-        return path
-    for candidate in (Path("scenarios") / f"{text}.toml", Path("scenarios") / text, path.with_suffix(".toml")):
-        if candidate.is_file():
-            return candidate
-    return path

@@ -12,7 +12,8 @@ import numpy as np
 from fascdf.errors import UserError
 from fascdf.fmi.loader import read_interface
 from fascdf.fmi.model import FmuInterface, Variable
-from fascdf.sim.indexes import IndexExpressionError, evaluate
+from fascdf.sim.indexes import IndexExpressionError, evaluate, evaluate_array
+from fascdf.sim.locations import resolve_fmu_reference
 from fascdf.sim.scenario import (
     Component,
     Connection,
@@ -69,11 +70,20 @@ def coerce_value(var: Variable, value: Any, where: str, field: str) -> Any:
     except ValueError:
         raise UserError(where, field, f"{value!r} is not a valid {kind} value for {var.name}",
                         f"give a {kind.lower()}") from None
+    low = "-inf" if var.minimum is None else f"{var.minimum:g}"
+    high = "inf" if var.maximum is None else f"{var.maximum:g}"
+    declared = f"the FMU declares {var.name} in [{low}, {high}]"
     if kind in ("Real", "Integer") and var.minimum is not None and result < var.minimum:
-        raise UserError(where, field, f"{result} is below the minimum {var.minimum} of {var.name}")
+        raise UserError(where, field, f"{result:g} is below the minimum {var.minimum:g} of {var.name}",
+                        f"give {var.name} >= {var.minimum:g} ({declared})")
     if kind in ("Real", "Integer") and var.maximum is not None and result > var.maximum:
-        raise UserError(where, field, f"{result} is above the maximum {var.maximum} of {var.name}")
+        raise UserError(where, field, f"{result:g} is above the maximum {var.maximum:g} of {var.name}",
+                        f"give {var.name} <= {var.maximum:g} ({declared})")
+    if var.choices is not None and result not in var.choices:
+        raise UserError(where, field, f"{result!r} is not one of the values {var.name} accepts",
+                        f"use one of {', '.join(var.choices)}")
     return result
+
 
 
 def _variable(interfaces: dict[str, FmuInterface], component: str, variable: str, where: str,
@@ -104,7 +114,7 @@ def parse_swaps(items: list[str]) -> dict[str, Path]:
         name, sep, path = item.partition("=")
         if not sep or not name.strip() or not path.strip():
             raise UserError("--swap", item, "must be COMPONENT=PATH.fmu", "e.g. --swap plant=fmus/ManipulatorC.fmu")
-        out[name.strip()] = Path(path.strip()).resolve()
+        out[name.strip()] = resolve_fmu_reference(path.strip(), Path.cwd(), "--swap", item)
     return out
 
 
@@ -184,15 +194,49 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     h = scenario.step if step is None else step
     steps = check_time_grid(start, stop, h, where if stop_time is None and step is None else "--stop-time/--step")
     recorded = _recorded_signals(scenario, interfaces, where)
-    probe = {name: np.ones(2) for name in recorded}  # checks grammar and names, computes nothing real
-    for key, expression in scenario.indexes.items():
-        try:
-            evaluate(expression, probe, 1.0)
-        except IndexExpressionError as error:
-            raise UserError(where, f"indexes.{key}", str(error), "add the signal to record.signals"
-                            if "not recorded" in str(error) else "") from None
+    _check_expressions(scenario, interfaces, recorded, where)
+    for key in scenario.divergence_bounds:
+        component, variable = split_reference(key, where, f"divergence.bounds.{key}")
+        var = _variable(interfaces, component, variable, where, f"divergence.bounds.{key}")
+        if var.causality != "output":
+            raise UserError(where, f"divergence.bounds.{key}", f"{key} is not an output (it is a {var.causality})",
+                            "bound outputs only")
     return System(scenario, interfaces, parameters, typed_overrides, schedule, steps, h, start,
                   start + steps * h, recorded, warnings)
+
+
+def _check_expressions(scenario: Scenario, interfaces: dict[str, FmuInterface], recorded: list[str],
+                       where: str) -> None:
+    """Every index and figure curve parses and reads only recorded signals that exist (the
+    expectations name indexes, which the scenario checks)."""
+    probe = {name: np.ones(2) for name in recorded}  # checks grammar and names, computes nothing real
+    checks = [(f"indexes.{key}", expression, True) for key, expression in scenario.indexes.items()]
+    checks += [(f"figures[{i}].curves[{j}].expression", curve["expression"], False)
+               for i, spec in enumerate(scenario.figure_specs) for j, curve in enumerate(spec["curves"])]
+    for field, expression, is_index in checks:
+        try:
+            if is_index:
+                evaluate(expression, probe, 1.0)
+            else:
+                evaluate_array(expression, probe, 1.0)
+        except IndexExpressionError as error:
+            if error.missing is None:
+                raise UserError(where, field, str(error)) from None
+            raise UserError(where, field, *_missing_signal(error.missing, interfaces)) from None
+
+
+def _missing_signal(name: str, interfaces: dict[str, FmuInterface]) -> tuple[str, str]:
+    """Why a signal an expression reads is not there, and the fix."""
+    component, _, variable = name.partition(".")
+    if component not in interfaces:
+        return f"{name}: there is no component {component!r}", f"use one of {', '.join(interfaces)}"
+    var = interfaces[component].variables.get(variable)
+    if var is None:
+        outputs = ", ".join(interfaces[component].outputs()[:12])
+        return f"{name} does not exist: {component} has no variable {variable!r}", f"its outputs are {outputs}"
+    if var.causality != "output" or var.type != "Real":
+        return f"{name} is a {var.type} {var.causality}, not a Real output", "expressions read Real outputs"
+    return f"{name} is not recorded", "add it to record.signals"
 
 
 def _check_connections(connections: list[Connection], interfaces: dict[str, FmuInterface],
