@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
+from fascdf.files import check_output_folder
 from fascdf.tools.sweep.constants import TABLE
 from fascdf.tools.sweep.plan import SweepSpec, parse_dist, parse_grid
 from fascdf.tools.sweep.runner import run_sweep
@@ -25,7 +26,8 @@ def command_sweep(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     if args.random is not None and args.random < 1:
         raise UserError("--random", str(args.random), "must be >= 1")
-    out = Path(args.out) if args.out else Path("results") / f"{Path(args.scenario).stem}_sweep"
+    out = check_output_folder(Path(args.out) if args.out else Path("results") / f"{Path(args.scenario).stem}_sweep",
+                              "--out")
     summary = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
                         retry_failed=args.retry_failed, quiet=args.quiet)
     if summary.interrupted:
@@ -46,7 +48,8 @@ def command_sweep(args: argparse.Namespace) -> int:
 def command_sweep_plot(args: argparse.Namespace) -> int:
     from fascdf.tools.sweep.plot import plot_sweep
 
-    written = plot_sweep(Path(args.table), Path(args.out) if args.out else None, quiet=args.quiet)
+    out = check_output_folder(Path(args.out), "--out") if args.out else None
+    written = plot_sweep(Path(args.table), out, quiet=args.quiet)
     if not args.quiet:
         for path in written:
             print(f"wrote {path}")

@@ -1,0 +1,182 @@
+"""`fascdf build`, `run`, `explain`, `export-ssp`: the commands that assemble or run one scenario."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import fascdf.cli.console as console
+from fascdf.errors import UserError
+from fascdf.files import check_output_file, check_output_folder
+
+
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """The scenario and the options that change it (run, explain, export-ssp, check)."""
+    p.add_argument("scenario", help="scenario file (.toml, .ssp), or the name of one (`fascdf scenarios` lists them)")
+    p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
+                   help="override a parameter (repeatable), e.g. observer.alpha=3")
+    p.add_argument("--stop-time", type=float, default=None, metavar="SECONDS",
+                   help="stop time [s] (default: the scenario's)")
+    p.add_argument("--step", type=float, default=None, metavar="SECONDS",
+                   help="communication step [s] (default: the scenario's); must divide the run")
+    p.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu",
+                   help="replace a component's FMU, same parameters and wiring "
+                        "({fmus}/X.fmu: the project's built FMUs)")
+
+
+def load_system(args: argparse.Namespace) -> Any:
+    """The assembled, checked System of the scenario the arguments name (UserError on bad input)."""
+    from fascdf.sim.scenario import load_scenario, resolve_scenario
+    from fascdf.sim.system import assemble, parse_overrides, parse_swaps
+
+    path = resolve_scenario(args.scenario)
+    if path.suffix == ".ssp" or (path / "SystemStructure.ssd").is_file():
+        from fascdf.tools.ssp import load_ssp
+
+        scenario = load_ssp(path)
+        settings = ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step"))
+        for value, option, field in settings:
+            if not math.isfinite(value) and option is None:
+                raise UserError(path, "ssd:DefaultExperiment", f"the SSP gives no {field}",
+                                f"pass --{field.replace(' ', '-')}")
+    else:
+        scenario = load_scenario(path)
+    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step,
+                    parse_swaps(args.swap or []))
+
+
+def command_build(args: argparse.Namespace) -> int:
+    from fascdf.sim.locations import FMU_DIR_VARIABLE, project_fmu_dir
+
+    if args.out:
+        out = Path(args.out)
+    else:
+        base = project_fmu_dir()
+        if base is None:
+            raise UserError("fascdf build", "--out", "fascdf is not installed from a project folder, so there is "
+                            "no default FMU folder", f"pass --out DIR (and set {FMU_DIR_VARIABLE}=DIR for {{fmus}}/)")
+        out = base / "fmi3" if args.fmi == 3 else base
+    check_output_folder(out, "--out")
+    if args.fmi == 3:
+        from fascdf.tools.build.pythonfmu3 import build_all_fmi3
+
+        paths = build_all_fmi3(out)
+    else:
+        from fascdf.tools.build.pythonfmu2 import build_all
+
+        paths = build_all(out)
+        if not args.no_c:
+            from fascdf.tools.build.compiled import build_c_plant
+
+            try:
+                paths.append(build_c_plant(out))
+            except RuntimeError as error:
+                raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
+                                "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
+    for path in paths:
+        print(f"built {path}")
+    return 0
+
+
+def command_run(args: argparse.Namespace) -> int:
+    from fascdf.sim.master import run_system
+    from fascdf.sim.results import compute_indexes, metrics_document, write_figures, write_metrics, write_signals_csv
+    from fascdf.sim.run_folder import ResultFolder
+
+    if args.realtime is not None and not args.realtime > 0:
+        raise UserError("--realtime", str(args.realtime), "must be > 0", "e.g. --realtime 1 for real time")
+    system = load_system(args)
+    target = Path(args.out) if args.out else Path("results") / system.scenario.name
+    folder = ResultFolder(target)
+    for warning in system.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    staging = folder.create()
+    if not args.quiet:
+        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s", flush=True)
+    try:
+        progress, close = console.progress_reporter(system.steps, args.quiet)
+        try:
+            result = run_system(system, progress, realtime=args.realtime)
+        finally:
+            close()
+        indexes = compute_indexes(system, result) if result.completed else dict.fromkeys(system.scenario.indexes)
+        write_signals_csv(staging / "signals.csv", result)
+        write_metrics(staging / "metrics.json", metrics_document(system, result, indexes))
+        if result.completed and not args.no_figures:
+            write_figures(staging / "figures", system, result)
+    except KeyboardInterrupt as interrupt:  # a second Ctrl-C, or SIGTERM while the results were written
+        place = folder.keep_incomplete()
+        print(f"error: interrupted while writing the results; what was written is in {place}", file=sys.stderr)
+        return console.exit_code("interrupted", getattr(interrupt, "signal_number", None))
+    except BaseException:
+        folder.keep_incomplete()
+        raise
+    pacing = console.realtime_summary(result.realtime)
+    if not result.completed:
+        place = folder.keep_incomplete()
+        print(f"error: {result.error}", file=sys.stderr)
+        kept = f"; {folder.target} still holds the last complete result" if folder.target.exists() else ""
+        print(f"partial results (status {result.status}) are in {place}{kept}", file=sys.stderr)
+        if pacing:
+            print(pacing, file=sys.stderr)
+        return console.exit_code(result.status, result.signal_number)
+    place = folder.publish()
+    if not args.quiet:
+        for line in console.index_lines(indexes):
+            print(line)
+        if pacing:
+            print(pacing)
+        print(f"{console.speed_line(result.steps_done, system.step, result.wall_time)}; results in {place}")
+    return 0
+
+
+def command_export_ssp(args: argparse.Namespace) -> int:
+    from fascdf.tools.ssp import export_ssp
+
+    output = check_output_file(Path(args.output), "export-ssp OUTPUT", (".ssp",))
+    system = load_system(args)
+    path = export_ssp(system, output)
+    print(f"wrote {path}: {len(system.interfaces)} components, {len(system.scenario.connections)} connections")
+    return 0
+
+
+def command_explain(args: argparse.Namespace) -> int:
+    system = load_system(args)
+    print(f"scenario {system.scenario.name}: {system.steps} steps of {system.step:g} s "
+          f"from {system.start_time:g} s to {system.stop_time:g} s")
+    print(system.schedule.explain())
+    for warning in system.warnings:
+        print(f"warning: {warning}")
+    return 0
+
+
+def add_run_commands(sub: argparse._SubParsersAction) -> None:
+    build = sub.add_parser("build", help="build the FMUs (into the project's fmus/)")
+    build.add_argument("--out", default=None, metavar="DIR",
+                       help="output folder (default: the project's fmus/, or fmus/fmi3/ with --fmi 3; "
+                            "FASCDF_FMU_DIR if set)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
+    build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
+    build.set_defaults(func=command_build)
+
+    run = sub.add_parser("run", help="run a scenario (.toml or .ssp): signals, indexes, figures")
+    add_scenario_options(run)
+    run.add_argument("--out", default=None, metavar="DIR",
+                     help="results folder (default results/<scenario>/); replaced only by a run that completes")
+    run.add_argument("--quiet", action="store_true", help="no progress, no summary (errors still print)")
+    run.add_argument("--no-figures", action="store_true", help="skip the figures")
+    run.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
+                     help="pace the run against the wall clock: FACTOR simulated seconds per second (default 1); "
+                          "prints the lateness summary")
+    run.set_defaults(func=command_run)
+
+    explain = sub.add_parser("explain", help="print the co-simulation schedule and why")
+    add_scenario_options(explain)
+    explain.set_defaults(func=command_explain)
+
+    export = sub.add_parser("export-ssp", help="write the scenario as an SSP 1.0 archive")
+    add_scenario_options(export)
+    export.add_argument("output", help="the .ssp file to write")
+    export.set_defaults(func=command_export_ssp)
