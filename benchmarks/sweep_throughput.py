@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def measure(workers: int, runs: int, step: float, fmus: Path, work: Path) -> dict[str, float]:
     scenario = work / "paper_sim_d2.toml"
     scenario.write_text((ROOT / "scenarios" / "paper_sim_d2.toml").read_text()
-                        .replace('"../fmus/', f'"{fmus.as_posix()}/'))
+                        .replace('"{fmus}/', f'"{fmus.as_posix()}/'))
     alphas = ",".join(f"{1.5 + 0.25 * i:g}" for i in range(runs))
     out = work / f"sweep_{workers}"
     start = time.perf_counter()

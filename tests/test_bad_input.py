@@ -93,7 +93,7 @@ def test_model_exchange_only(paper: Path, fmu_dir: Path, tmp_path: Path, capsys:
     ("[experiment]", "[experiment\n", ("not valid TOML",)),
     ('rmse_beta = "rmse(controller.beta)"', 'rmse_beta = "__import__(\'os\')"', ("indexes.rmse_beta", "not allowed")),
     ('rmse_beta = "rmse(controller.beta)"', 'rmse_beta = "rmse(controller.nope)"',
-     ("indexes.rmse_beta", "not recorded")),
+     ("indexes.rmse_beta", "controller.nope does not exist", "its outputs are u, beta")),
 ])
 def test_malformed_scenarios(paper: Path, capsys: pytest.CaptureFixture, old: str, new: str,
                              needles: tuple[str, ...]) -> None:
@@ -125,7 +125,8 @@ def test_array_element_override_reaches_the_fmu(paper: Path, tmp_path: Path, cap
     err = capsys.readouterr().err
     assert code == 1
     assert "observer" in err and "H1" in err
-    assert json.loads((out / "metrics.json").read_text())["run"]["completed"] is False
+    assert not out.exists()
+    assert json.loads((tmp_path / "out.incomplete" / "metrics.json").read_text())["run"]["completed"] is False
 
 
 def test_bad_cli_stop_time(paper: Path, capsys: pytest.CaptureFixture) -> None:
@@ -143,16 +144,19 @@ def test_unconnected_input_is_a_warning(paper: Path, capsys: pytest.CaptureFixtu
 def test_divergence_stops_with_component_variable_and_time(paper: Path, tmp_path: Path,
                                                            capsys: pytest.CaptureFixture) -> None:
     # r = 2000 at a 1e-2 s step: the sampled loop is unstable and blows up within the run
+    # (|u| passes 1e10, the default bound, at the third step; measured)
     out = tmp_path / "out"
     code = main(["run", str(paper), "--out", str(out), "--quiet", "--step", "1e-2", "--stop-time", "5",
                  "--set", "controller.r=2000"])
     err = capsys.readouterr().err
     assert code == 1
-    assert " at t = " in err and ("became" in err or "non-finite" in err)
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["run"]["completed"] is False
-    assert 0 < metrics["run"]["steps_done"] < 500
-    rows = (out / "signals.csv").read_text().strip().splitlines()
+    assert err.startswith("error: diverged: ") and " at t = " in err and "outside its divergence bound +-1e+10" in err
+    assert "likely cause" in err
+    metrics = json.loads((tmp_path / "out.incomplete" / "metrics.json").read_text())
+    assert metrics["run"]["completed"] is False and metrics["run"]["status"] == "diverged"
+    assert 0 < metrics["run"]["steps_done"] < 10
+    assert metrics["rmse_beta"] is None  # no index of part of a run
+    rows = (tmp_path / "out.incomplete" / "signals.csv").read_text().strip().splitlines()
     assert len(rows) == metrics["run"]["steps_done"] + 2  # header, t0, each step done
 
 
@@ -167,7 +171,8 @@ def test_ctrl_c_keeps_results_and_marks_incomplete(paper: Path, tmp_path: Path) 
     _, err = process.communicate(timeout=120)
     assert process.returncode == 130, err
     assert "Traceback" not in err
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["run"]["completed"] is False and "interrupted" in metrics["run"]["error"]
+    metrics = json.loads((tmp_path / "out.incomplete" / "metrics.json").read_text())
+    assert metrics["run"]["completed"] is False and "interrupted (Ctrl-C)" in metrics["run"]["error"]
     assert 0 < metrics["run"]["steps_done"] < 300000
-    assert not [p for p in out.rglob("*") if ".part" in p.name]
+    assert not out.exists()
+    assert not [p for p in tmp_path.rglob("*") if ".part" in p.name or ".running-" in p.name]

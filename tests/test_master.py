@@ -23,7 +23,7 @@ def scenario_copy(name: str, fmu_dir: Path, folder: Path) -> Path:
     """The repo's scenario (and the scenarios it extends) with FMU paths pointing at the test build."""
     text = (REPO / "scenarios" / f"{name}.toml").read_text()
     target = folder / f"{name}.toml"
-    target.write_text(text.replace('"../fmus/', f'"{fmu_dir.as_posix()}/'))
+    target.write_text(text.replace('"{fmus}/', f'"{fmu_dir.as_posix()}/'))
     base = tomllib.loads(text).get("extends")
     if base is not None:
         scenario_copy(Path(base).stem, fmu_dir, folder)

@@ -300,7 +300,7 @@ def test_lockstep_gives_the_simulation_numbers(rig_dir: Path, tmp_path: Path) ->
 
 def test_rig_lockstep_scenario(rig_dir: Path, tmp_path: Path) -> None:
     text = (PROJECT_ROOT / "scenarios" / "rig_lockstep.toml").read_text()
-    assert '"../fmus/RigInterface.fmu"' in text and "port = 47800" in text and 'mode = "lockstep"' in text
+    assert '"{fmus}/RigInterface.fmu"' in text and "port = 47800" in text and 'mode = "lockstep"' in text
     with Emulator() as emulator:
         system = rig_system(rig_dir, tmp_path, emulator.port, stop=0.2, scenario="rig_lockstep")
         rig = run_system(system)
@@ -571,7 +571,7 @@ def test_mode_mismatch_is_refused(rig_dir: Path, tmp_path: Path) -> None:
 
 def test_cli_swap_and_ctrl_c_send_stop(rig_dir: Path, tmp_path: Path) -> None:
     """`fascdf run paper_sim_d2 --swap plant=RigInterface.fmu`, interrupted with Ctrl-C: exit
-    130, results kept, metrics.json incomplete, and the rig got STOP."""
+    130, results kept (in out.incomplete), metrics.json incomplete, and the rig got STOP."""
     scenario = scenario_copy("paper_sim_d2", rig_dir, tmp_path)
     out = tmp_path / "out"
     with Emulator() as emulator:
@@ -591,7 +591,8 @@ def test_cli_swap_and_ctrl_c_send_stop(rig_dir: Path, tmp_path: Path) -> None:
         emulator.wait_for(r"STOP from .*torque zeroed", 5.0)
     assert process.returncode == 130, err
     assert "Traceback" not in err
-    run = json.loads((out / "metrics.json").read_text())["run"]
+    partial = out.with_name("out.incomplete")
+    run = json.loads((partial / "metrics.json").read_text())["run"]
     assert run["completed"] is False and run["error"].startswith("interrupted") and run["steps_done"] > 0
-    header = (out / "signals.csv").read_text().splitlines()[0].split(",")
+    header = (partial / "signals.csv").read_text().splitlines()[0].split(",")
     assert "plant.datagrams_lost" in header and "plant.last_sequence" in header

@@ -71,7 +71,7 @@ def main() -> int:
         folder = Path(work) / "scenarios"
         folder.mkdir()
         for source in (ROOT / "scenarios").glob("paper_*.toml"):
-            text = source.read_text().replace('"../fmus/', f'"{fmu_dir.as_posix()}/')
+            text = source.read_text().replace('"{fmus}/', f'"{fmu_dir.as_posix()}/')
             (folder / source.name).write_text(text)
 
         def run(name: str, overrides: dict[str, str] | None = None):
