@@ -144,10 +144,10 @@ def test_check_refuses_bad_scenarios_before_running_any(fmu_dir: Path, tmp_path:
                                                         capsys: pytest.CaptureFixture) -> None:
     good = short_copy("paper_sim_d2", fmu_dir, tmp_path)
     bad = tmp_path / "bad.toml"
-    bad.write_text(good.read_text().replace('tail_d1 = "< 0.0233"', 'tail_d2 = "< 0.0233"'))
+    bad.write_text(good.read_text().replace('rmse_d1 = "0.4569134244', 'rmse_d2 = "0.4569134244'))
     assert main(["check", str(good), str(bad)]) == 2
     captured = capsys.readouterr()
-    assert "expect.tail_d2" in captured.err and "check paper_sim_d2" not in captured.out
+    assert "expect.rmse_d2" in captured.err and "check paper_sim_d2" not in captured.out
 
 
 @pytest.mark.slow

@@ -398,15 +398,17 @@ def test_nonzero_start_is_reinitialised_with_a_warning(fmu3_dir: Path, tmp_path:
 
 
 def test_fmu_error_reaches_the_master_with_its_message(fmu3_dir: Path, tmp_path: Path) -> None:
-    """An invalid parameter: the FMU's own message (FMI 3 logger callback) in the run's error.
-    In a subprocess: pythonfmu3 reports the failure as Fatal."""
+    """Parameters the FMU rejects (an unobservable disturbance model; a value outside a declared
+    range never reaches the FMU): the FMU's own message (FMI 3 logger callback) in the run's
+    error. In a subprocess: pythonfmu3 reports the failure as Fatal."""
     scenario = scenario_copy(tmp_path, fmu3_dir, fmu3_dir)
     code = textwrap.dedent(f"""
         from pathlib import Path
         import fascdf.sim.master
         from fascdf.sim.scenario import load_scenario
         from fascdf.sim.system import assemble
-        system = assemble(load_scenario(Path({str(scenario)!r})), {{"observer.alpha": "0.5"}}, 0.01, None)
+        overrides = {{"observer.S[1]": "1", "observer.S[2]": "0", "observer.W[1,2]": "0", "observer.W[2,1]": "0"}}
+        system = assemble(load_scenario(Path({str(scenario)!r})), overrides, 0.01, None)
         result = fascdf.sim.master.run_system(system)
         print(result.completed, result.steps_done)
         print(result.error)
@@ -416,7 +418,7 @@ def test_fmu_error_reaches_the_master_with_its_message(fmu3_dir: Path, tmp_path:
     completed, error = done.stdout.strip().splitlines()[-2:]
     assert completed == "False 0"
     assert error.startswith("observer at t = 0 s: exitInitializationMode failed")
-    assert "CdfObserver: invalid parameters: alpha must be" in error and "0.5" in error
+    assert "CdfObserver: invalid parameters:" in error and "H1" in error
 
 
 @pytest.mark.parametrize("name", FMU_NAMES)

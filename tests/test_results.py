@@ -28,7 +28,8 @@ def checksums(folder: Path) -> dict[str, str]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def cli(args: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float = 180) -> subprocess.CompletedProcess:
+def cli(args: list[str], cwd: Path, env: dict[str, str] | None = None,
+        timeout: float = 180) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "fascdf", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env={**os.environ, **(env or {})})
 
@@ -112,7 +113,8 @@ def test_interrupted_run_leaves_the_complete_result_untouched(paper: Path, compl
     metrics = json.loads((partial / "metrics.json").read_text())
     assert metrics["run"]["status"] == "interrupted" and 0 <= metrics["run"]["steps_done"] < 300000
     rows = (partial / "signals.csv").read_text().splitlines()
-    assert rows[0].startswith("time,") and len(rows) - 1 in (metrics["run"]["steps_done"], metrics["run"]["steps_done"] + 1)
+    done = metrics["run"]["steps_done"]
+    assert rows[0].startswith("time,") and len(rows) - 1 in (done, done + 1)  # header, (t0,) each step done
     assert not [p for p in tmp_path.rglob("*") if ".running-" in p.name or ".part" in p.name]
 
 
@@ -209,8 +211,12 @@ def test_parameter_out_of_range_is_exit_2_before_anything_runs(paper: Path, tmp_
      ("indexes.rmse_beta", "controller.r is a Real parameter, not a Real output")),
     ('[record]\nsignals = ["*"]', '[record]\nsignals = ["plant.y"]',
      ("indexes.rmse_beta", "controller.beta is not recorded", "add it to record.signals")),
-    ('tail_beta = "< 0.0142"', 'tail_betta = "< 0.0142"', ("expect.tail_betta", "is not an index")),
-    ('tail_beta = "< 0.0142"', 'tail_beta = "about 0.01"', ("expect.tail_beta", "cannot read the condition")),
+    ('rmse_d1 = "0.4569134244', 'rmse_d2 = "0.4569134244', ("expect.rmse_d2", "is not an index")),
+    ('condition = "< 0.0142"', 'condition = "about 0.01"', ("expect.tail_beta", "cannot read the condition")),
+    ("last(controller.beta, 5)", "last(controller.betta, 5)",
+     ("expect.tail_beta.expression", "controller.betta does not exist")),
+    ('rmse_beta = "0.04157567443 +- 0.005%"', 'rmse_beta = { expression = "1", condition = "< 2" }',
+     ("expect.rmse_beta", "an index of the scenario already")),
     ('completed = true', 'status = "done"', ("expect.status", "must be one of completed, diverged")),
     ('file = "fig2_link_angle.png"', 'file = "fig2_link_angle.jpg"', ("figures[0].file", ".png, .pdf, .svg")),
     ("zoom = 5.0", "zoom = -5", ("figures[1].zoom", "seconds > 0")),

@@ -363,16 +363,18 @@ def test_failed_run_and_killed_worker_become_error_rows(paper: Path, toy_v1: Pat
     scenario = tmp_path / "paper_and_toy.toml"
     scenario.write_text(paper.read_text() + f'\n[components.toy]\nfmu = "{toy_v1.as_posix()}"\n')
     out = tmp_path / "failures"
-    code = sweep_cli(["sweep", str(scenario), "--grid", "observer.alpha=0.5,2,3", "--grid", "toy.die=0,1",
+    # (alpha < 1 is refused before the sweep starts: the FMU declares min = 1; a = 0 is refused
+    # by the observer at initialisation, in the run)
+    code = sweep_cli(["sweep", str(scenario), "--grid", "observer.a=0,0.03,0.04", "--grid", "toy.die=0,1",
                       "--stop-time", "0.2", "--workers", "2", "--out", str(out), "--quiet"])
     assert code == 1  # some runs failed; the table is complete
     rows = table(out)
     assert sorted(rows) == list(range(6))
-    by_values = {(float(r["observer.alpha"]), float(r["toy.die"])): r for r in rows.values()}
-    for die in (0.0, 1.0):   # the observer rejects alpha < 1 at initialisation, before any step
-        row = by_values[(0.5, die)]
-        assert row["status"] == "error" and "alpha must be a finite number >= 1" in row["error"], row
-    for alpha in (2.0, 3.0):
+    by_values = {(float(r["observer.a"]), float(r["toy.die"])): r for r in rows.values()}
+    for die in (0.0, 1.0):   # the observer rejects a = 0 at initialisation, before any step
+        row = by_values[(0.0, die)]
+        assert row["status"] == "error" and "a (rotational inertia) must be > 0" in row["error"], row
+    for alpha in (0.03, 0.04):
         killed = by_values[(alpha, 1.0)]
         assert killed["status"] == "error" and "KilledWorker" in killed["error"], killed
         assert killed["rmse_beta"] == ""

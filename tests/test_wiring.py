@@ -37,6 +37,7 @@ def vendor_scenario(fmu_dir: Path, folder: Path, vendor: Path, scaled: bool) -> 
     text = text.replace('rmse_delta = "rmse(plant.y_dot - observer.y_dot_hat)"',
                         'rmse_delta = "rmse(observer.y_dot_hat)"')
     text = text.replace('rmse_d1 = "rmse(plant.d1 - observer.d1_hat)"', 'rmse_d1 = "rmse(observer.d1_hat)"')
+    text = text[:text.index("[expect]")]  # the expectations and figures read the paper plant's outputs
     path.write_text(text)
     return path
 

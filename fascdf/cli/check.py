@@ -44,7 +44,7 @@ def command_check(args: argparse.Namespace) -> int:
     from fascdf.cli.run import load_system
     from fascdf.sim.expectations import evaluate_expectations
     from fascdf.sim.master import run_system
-    from fascdf.sim.results import compute_indexes
+    from fascdf.sim.results import expectation_values
 
     junit = check_output_file(Path(args.junit), "--junit", (".xml",)) if args.junit else None
     systems = []
@@ -60,8 +60,8 @@ def command_check(args: argparse.Namespace) -> int:
             result = run_system(system, progress)
         finally:
             close()
-        indexes = compute_indexes(system, result) if result.completed else dict.fromkeys(system.scenario.indexes)
-        outcomes = evaluate_expectations(system.scenario.expectations, result.status, indexes)
+        values = expectation_values(system, result) if result.completed else {}
+        outcomes = evaluate_expectations(system.scenario.expectations, result.status, values)
         if not result.completed:
             print(f"  run: {result.error}")
         for outcome in outcomes:

@@ -29,10 +29,21 @@ def write_signals_csv(path: Path, result: RunResult) -> None:
 
 def compute_indexes(system: System, result: RunResult) -> dict[str, float | None]:
     """Indexes over the samples t_i, i = 1..N (the initial point is excluded, docs/paper-notes.md, C5)."""
+    return evaluate_on_run(system.scenario.indexes, system, result)
+
+
+def expectation_values(system: System, result: RunResult) -> dict[str, float | None]:
+    """The indexes and the values of the expectations' own expressions (what `fascdf check` tests)."""
+    own = {e.key: e.expression for e in system.scenario.expectations if e.expression is not None}
+    return {**compute_indexes(system, result), **evaluate_on_run(own, system, result)}
+
+
+def evaluate_on_run(expressions: dict[str, str], system: System, result: RunResult) -> dict[str, float | None]:
+    """Each index expression over the run's samples t_i, i = 1..N; None where it has no finite value."""
     samples = {name: values[1:] for name, values in result.signals.items()}
     dt = system.step * system.scenario.record_interval
     out: dict[str, float | None] = {}
-    for key, expression in system.scenario.indexes.items():
+    for key, expression in expressions.items():
         if len(result.times) < 2:
             out[key] = None
             continue

@@ -207,10 +207,11 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
 
 def _check_expressions(scenario: Scenario, interfaces: dict[str, FmuInterface], recorded: list[str],
                        where: str) -> None:
-    """Every index and figure curve parses and reads only recorded signals that exist (the
-    expectations name indexes, which the scenario checks)."""
+    """Every index, expectation expression and figure curve parses and reads only recorded
+    signals that exist."""
     probe = {name: np.ones(2) for name in recorded}  # checks grammar and names, computes nothing real
     checks = [(f"indexes.{key}", expression, True) for key, expression in scenario.indexes.items()]
+    checks += [(f"expect.{e.key}.expression", e.expression, True) for e in scenario.expectations if e.expression]
     checks += [(f"figures[{i}].curves[{j}].expression", curve["expression"], False)
                for i, spec in enumerate(scenario.figure_specs) for j, curve in enumerate(spec["curves"])]
     for field, expression, is_index in checks:

@@ -61,7 +61,7 @@ def add_sweep_commands(subparsers: Any) -> None:
     p = subparsers.add_parser("sweep", help="design sweep / Monte Carlo over parameters on Dask",
                               description="Run a scenario many times with swept parameters on a dask cluster; "
                                           "one row per run in DIR/runs.csv (docs/sweeps.md).")
-    p.add_argument("scenario", help="scenario file, or a name in scenarios/")
+    p.add_argument("scenario", help="scenario file, or the name of one (`fascdf scenarios` lists them)")
     p.add_argument("--grid", action="append", metavar="COMPONENT.VARIABLE=START:STOP:COUNT|A,B,C",
                    help="a grid axis (repeat for a Cartesian product)")
     p.add_argument("--random", type=int, default=None, metavar="N", help="N Monte-Carlo samples of the --dist values")
@@ -71,8 +71,10 @@ def add_sweep_commands(subparsers: Any) -> None:
     p.add_argument("--set", action="append", metavar="COMPONENT.VARIABLE=VALUE",
                    help="override a parameter in every run")
     p.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu", help="replace a component's FMU")
-    p.add_argument("--stop-time", type=float, default=None)
-    p.add_argument("--step", type=float, default=None)
+    p.add_argument("--stop-time", type=float, default=None, metavar="SECONDS",
+                   help="stop time [s] (default: the scenario's)")
+    p.add_argument("--step", type=float, default=None, metavar="SECONDS",
+                   help="communication step [s] (default: the scenario's)")
     p.add_argument("--out", default=None, help="results folder (default results/<scenario>_sweep/)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: one per core)")
