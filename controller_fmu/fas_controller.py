@@ -19,8 +19,27 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from math import cos, exp, sin
+from typing import NamedTuple
 
 from fascdf_common.manipulator import ManipulatorParameters
+
+#: Section 5's physical parameters (a frozen dataclass, so one shared default is safe).
+DEFAULT_PARAMETERS = ManipulatorParameters()
+
+
+class ReferenceCoefficients(NamedTuple):
+    """The constants of Reference's closed form, computed once from A and w."""
+
+    amplitude: float      # A
+    omega: float          # w
+    one_minus_w2: float   # 1 - w^2
+    two_w: float          # 2 w
+    amplitude_w: float    # A w
+    den: float            # (1 - w^2)^2 + 4 w^2
+    c1: float             # 2 A w / den
+    c2: float             # c1 - A w (1 - w^2) / den
+    c2_minus_c1: float    # c2 - c1
 
 
 @dataclass(frozen=True)
@@ -36,27 +55,36 @@ class Reference:
         if self.omega < 0.0:
             raise ValueError(f"ref_omega must be >= 0 [rad/s], got {self.omega}")
 
-    def __call__(self, t: float) -> tuple[float, float, float]:
-        """(y_d, y_d', y_d'') at time t >= 0."""
+    def coefficients(self) -> ReferenceCoefficients:
         A, w = self.amplitude, self.omega
         den = (1.0 - w * w) ** 2 + 4.0 * w * w
-        # particular solution A [(1 - w^2) sin wt - 2 w cos wt] / den
-        s, c = math.sin(w * t), math.cos(w * t)
-        p = A * ((1.0 - w * w) * s - 2.0 * w * c) / den
-        p_dot = A * w * ((1.0 - w * w) * c + 2.0 * w * s) / den
-        # homogeneous (c1 + c2 t) e^-t matching y_d(0) = y_d'(0) = 0
         c1 = 2.0 * A * w / den
         c2 = c1 - A * w * (1.0 - w * w) / den
-        e = math.exp(-t)
-        h = (c1 + c2 * t) * e
-        h_dot = (c2 - c1 - c2 * t) * e
-        yd, yd_dot = p + h, p_dot + h_dot
-        yd_ddot = A * s - 2.0 * yd_dot - yd
-        return yd, yd_dot, yd_ddot
+        return ReferenceCoefficients(A, w, 1.0 - w * w, 2.0 * w, A * w, den, c1, c2, c2 - c1)
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        """(y_d, y_d', y_d'') at time t >= 0."""
+        return reference_at(t, self.coefficients())
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+def reference_at(t: float, k: ReferenceCoefficients) -> tuple[float, float, float]:
+    """(y_d, y_d', y_d'') at time t >= 0 from the precomputed constants.
+
+    FasControlLaw.control writes the same lines out (no call, no tuple); keep them equal.
+    """
+    wt = k.omega * t
+    s, c = sin(wt), cos(wt)
+    # particular solution A [(1 - w^2) sin wt - 2 w cos wt] / den
+    p = k.amplitude * (k.one_minus_w2 * s - k.two_w * c) / k.den
+    p_dot = k.amplitude_w * (k.one_minus_w2 * c + k.two_w * s) / k.den
+    # homogeneous (c1 + c2 t) e^-t matching y_d(0) = y_d'(0) = 0
+    e = exp(-t)
+    yd = p + (k.c1 + k.c2 * t) * e
+    yd_dot = p_dot + (k.c2_minus_c1 - k.c2 * t) * e
+    return yd, yd_dot, k.amplitude * s - 2.0 * yd_dot - yd
+
+
+class ControlOutput(NamedTuple):
     u: float
     beta: float
     y_d: float
@@ -64,10 +92,19 @@ class ControlOutput:
     y_d_ddot: float
 
 
-class FasControlLaw:
-    """The law (38) with tau of the corrected (37) and the built-in reference."""
+#: Builds a ControlOutput from a tuple in half the time of its generated __new__ (what _make does).
+_new_tuple = tuple.__new__
 
-    def __init__(self, params: ManipulatorParameters = ManipulatorParameters(), r: float = 12.0,
+
+class FasControlLaw:
+    """The law (38) with tau of the corrected (37) and the built-in reference.
+
+    Every constant of (37), (38) and of the reference is computed once here; control()
+    evaluates the formulas with them, left to right as written (the results equal the
+    unfactored formulas bit for bit, tests/test_fast_cores.py).
+    """
+
+    def __init__(self, params: ManipulatorParameters = DEFAULT_PARAMETERS, r: float = 12.0,
                  reference: Reference = Reference()) -> None:
         params.validate()
         reference.validate()
@@ -79,17 +116,32 @@ class FasControlLaw:
         self._a = params.a
         self._kd = params.damping_ratio
         self._kg = params.gravity_gain
+        r, kd = self.r, self._kd
+        self._r_squared = r * r
+        self._two_r = 2.0 * r
+        self._kd_gain = kd * (2.0 * r - kd)      # (sigma/a)(2r - sigma/a), the factor of y in (37)
+        self._z2_gain = 2.0 * r - kd             # (2r - sigma/a), the factor of z2_hat in (38)
+        self._minus_a = -self._a
+        self._reference = reference.coefficients()
 
     def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
         """tau of (37), corrected per NOTES.md."""
-        r, kd = self.r, self._kd
-        return (r * r * beta - self._kg * math.sin(y) - yd_ddot - 2.0 * r * yd_dot
-                - kd * (2.0 * r - kd) * y)
+        return (self._r_squared * beta - self._kg * sin(y) - yd_ddot - self._two_r * yd_dot
+                - self._kd_gain * y)
 
     def control(self, t: float, y: float, z2_hat: float, d1_hat: float) -> ControlOutput:
         """u of (38) at time t from the measured y and the observer's z2_hat, d1_hat."""
-        yd, yd_dot, yd_ddot = self.reference(t)
+        A, w, one_minus_w2, two_w, amplitude_w, den, c1, c2, c2_minus_c1 = self._reference
+        # reference_at(t, self._reference), written out
+        wt = w * t
+        s, c = sin(wt), cos(wt)
+        p = A * (one_minus_w2 * s - two_w * c) / den
+        p_dot = amplitude_w * (one_minus_w2 * c + two_w * s) / den
+        e = exp(-t)
+        yd = p + (c1 + c2 * t) * e
+        yd_dot = p_dot + (c2_minus_c1 - c2 * t) * e
+        yd_ddot = A * s - 2.0 * yd_dot - yd
         beta = y - yd
         tau = self.tau(y, beta, yd_dot, yd_ddot)
-        u = -self._a * (tau + (2.0 * self.r - self._kd) * z2_hat + d1_hat)
-        return ControlOutput(u=u, beta=beta, y_d=yd, y_d_dot=yd_dot, y_d_ddot=yd_ddot)
+        u = self._minus_a * (tau + self._z2_gain * z2_hat + d1_hat)
+        return _new_tuple(ControlOutput, (u, beta, yd, yd_dot, yd_ddot))

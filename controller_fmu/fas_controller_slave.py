@@ -67,9 +67,9 @@ class FasController(BlockSlave):
 
     def _publish(self, t: float) -> None:
         values = self.values
-        out = self.law.control(t, float(values["y"]), float(values["z2_hat"]), float(values["d1_hat"]))
-        values["u"], values["beta"] = out.u, out.beta
-        values["y_d"], values["y_d_dot"], values["y_d_ddot"] = out.y_d, out.y_d_dot, out.y_d_ddot
+        # ControlOutput is a tuple in the order of OUTPUTS: u, beta, y_d, y_d_dot, y_d_ddot
+        values["u"], values["beta"], values["y_d"], values["y_d_dot"], values["y_d_ddot"] = self.law.control(
+            t, float(values["y"]), float(values["z2_hat"]), float(values["d1_hat"]))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self.inputs_finite(current_time):

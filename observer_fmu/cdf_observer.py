@@ -1,6 +1,7 @@
 """Composite-disturbance-filtering (CDF) observer, Section 3 of the paper.
 
-Pure numerics (numpy/scipy, no FMI). Equation numbers refer to
+Pure numerics (no FMI; numpy/scipy for the design and the discretisation, plain floats in
+ManipulatorObserver's per-step work). Equation numbers refer to
 "Composite disturbance filtering and full actuation control for fully observed
 systems", Sections 3-4.
 
@@ -16,14 +17,17 @@ forcing phi_bar(y) + L y + E eta(y) u, which is what a sampled observer sees.
 """
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from math import sin
 
 import numpy as np
 from scipy.linalg import expm
 
 from fascdf_common.manipulator import ManipulatorParameters
+from fascdf_common.unrolled import compile_function, dot, names
 
 ArrayLike = Sequence[float] | np.ndarray
 
@@ -270,13 +274,53 @@ class SampledCdfObserver:
 
 # --- the manipulator case (33): m = 2 --------------------------------------------------
 
+#: One sampling period of the observer, written out for its size n = 2 + q:
+#: held(state, y, f0) -> next state; extrapolated(state, y, f0, dy, df) -> next state.
+HeldStep = Callable[[list[float], float, float], list[float]]
+ExtrapolatedStep = Callable[[list[float], float, float, float, float], list[float]]
+
+
+@functools.cache
+def observer_kernels(n: int) -> Callable[..., tuple[HeldStep, ExtrapolatedStep, Callable[[list[float]], float]]]:
+    """make_kernels(Ad, b0y, b02, b1y, b12, S) -> (held, extrapolated, d1_of) for n = 2 + q states.
+
+    Row i of the next state, left to right:
+        held:          0.0 + sum_j Ad[i][j] x_j + b0y[i] y + b02[i] f0
+        extrapolated:  the same + b1y[i] dy + b12[i] df
+    and d1_of(x) = 0.0 + sum_j S[j] x_(2+j). See ManipulatorObserver.step for y, f0, dy, df.
+    """
+    x = names("x", n)
+    unpack = ", ".join(x)
+    held_rows = [f"{dot([f'a{i}_{j}' for j in range(n)], x)} + p{i} * y + g{i} * f0" for i in range(n)]
+    extrapolated_rows = [f"{row} + r{i} * dy + k{i} * df" for i, row in enumerate(held_rows)]
+    source = "\n".join([
+        "def make_kernels(Ad, b0y, b02, b1y, b12, S):",
+        *(f"    a{i}_{j} = Ad[{i}][{j}]" for i in range(n) for j in range(n)),
+        *(f"    p{i}, g{i}, r{i}, k{i} = b0y[{i}], b02[{i}], b1y[{i}], b12[{i}]" for i in range(n)),
+        *(f"    s{j} = S[{j}]" for j in range(n - 2)),
+        "    def held(state, y, f0):",
+        f"        {unpack} = state",
+        f"        return [{', '.join(held_rows)}]",
+        "    def extrapolated(state, y, f0, dy, df):",
+        f"        {unpack} = state",
+        f"        return [{', '.join(extrapolated_rows)}]",
+        "    def d1_of(state):",
+        f"        {unpack} = state",
+        f"        return {dot(names('s', n - 2), x[2:])}",
+        "    return held, extrapolated, d1_of",
+    ])
+    return compile_function("make_kernels", source)
+
+
 class ManipulatorObserver:
     """The observer (33) for the manipulator (32), with the per-step work in plain floats.
 
     State order Y = [z1, z2, mu_1..mu_q]; z2 = y' + (sigma/a) y (31).
     The forcing is phi_bar(y) + L y + B u with phi_bar = [-(sigma/a) y, -(Mgl/a) sin y, 0..]
     and B = [0, 1/a, 0..], i.e. c_y * y + e2 * (u/a - (Mgl/a) sin y) with c_y = L - (sigma/a) e1.
-    Same discretisation as SampledCdfObserver, with its matrices folded into vectors.
+    Same discretisation as SampledCdfObserver, with its matrices folded into vectors,
+    computed once per sampling period (set_sampling_period) and bound into written-out
+    kernels for n = 2 + q (observer_kernels).
     """
 
     def __init__(self, params: ManipulatorParameters, W: ArrayLike, S: ArrayLike, h: float,
@@ -285,50 +329,59 @@ class ManipulatorObserver:
         params.validate()
         self.params = params
         self.design = design_observer(2, W, S, alpha=alpha, L=L)
-        if not (math.isfinite(h) and h > 0.0):
-            raise ObserverDesignError(f"sampling period h must be positive, got {h}")
-        self.h = float(h)
         self.input_hold = check_input_hold(input_hold)
-        Ad, B0, B1 = hold_discretisation(self.design.error_matrix, self.h)
-        c_y = self.design.L.copy()
-        c_y[0] -= params.damping_ratio
-        self._Ad = [[float(v) for v in row] for row in Ad]
-        self._b0y = [float(v) for v in B0 @ c_y]
-        self._b02 = [float(v) for v in B0[:, 1]]
-        self._b1y = [float(v) for v in B1 @ c_y]
-        self._b12 = [float(v) for v in B1[:, 1]]
-        self._S = [float(v) for v in self.design.S]
         self._n = self.design.n
+        self._make_kernels = observer_kernels(self._n)
         self._inv_a = 1.0 / params.a
         self._kg = params.gravity_gain
+        self._neg_kg = -self._kg
         self._kd = params.damping_ratio
         self._extrapolate = self.input_hold == "extrapolate"
+        self.set_sampling_period(h)
         self.state: list[float] = [0.0] * self._n
         self.previous_y: float | None = None
         self.y_end = 0.0
 
+    def set_sampling_period(self, h: float) -> None:
+        """Discretise for the period h (exactly, see hold_discretisation); the state is kept."""
+        if not (math.isfinite(h) and h > 0.0):
+            raise ObserverDesignError(f"sampling period h must be positive, got {h}")
+        self.h = float(h)
+        Ad, B0, B1 = hold_discretisation(self.design.error_matrix, self.h)
+        c_y = self.design.L.copy()
+        c_y[0] -= self.params.damping_ratio
+        self._held, self._extrapolated, self._d1_of = self._make_kernels(
+            [[float(v) for v in row] for row in Ad],
+            [float(v) for v in B0 @ c_y], [float(v) for v in B0[:, 1]],
+            [float(v) for v in B1 @ c_y], [float(v) for v in B1[:, 1]],
+            [float(v) for v in self.design.S])
+
     def reset(self, y: float, initial_state: ArrayLike | None = None) -> None:
         """Start from Yhat(0) (zero by default) with the first sample y."""
-        self.state = [0.0] * self._n if initial_state is None else [float(v) for v in initial_state]
+        state = [0.0] * self._n if initial_state is None else [float(v) for v in initial_state]
+        if len(state) != self._n:
+            raise ObserverDesignError(f"initial state must have m + q = {self._n} entries, got {len(state)}")
+        self.state = state
         self.previous_y = None
         self.y_end = float(y)
 
     def step(self, y: float, u: float) -> None:
-        """Advance one sampling period from the sample y with u held."""
-        sin_y = math.sin(y)
+        """Advance one sampling period from the sample y with u held.
+
+        f0 = u/a - (Mgl/a) sin y; extrapolating, y_end = y + dy with dy = y - y_previous
+        and df = (-(Mgl/a)) (sin(y + dy) - sin y), the change of the forcing over the step.
+        """
+        sin_y = sin(y)
         f0 = u * self._inv_a - self._kg * sin_y
-        x = self.state
-        new = [sum(a_ij * x_j for a_ij, x_j in zip(row, x)) + b0y * y + b02 * f0
-               for row, b0y, b02 in zip(self._Ad, self._b0y, self._b02)]
-        if self._extrapolate and self.previous_y is not None:
-            dy = y - self.previous_y
-            df = -self._kg * (math.sin(y + dy) - sin_y)
-            new = [v + b1y * dy + b12 * df for v, b1y, b12 in zip(new, self._b1y, self._b12)]
-            self.y_end = y + dy
-        else:
+        previous = self.previous_y
+        if previous is None or not self._extrapolate:
+            self.state = self._held(self.state, y, f0)
             self.y_end = y
+        else:
+            dy = y - previous
+            self.state = self._extrapolated(self.state, y, f0, dy, self._neg_kg * (sin(y + dy) - sin_y))
+            self.y_end = y + dy
         self.previous_y = y
-        self.state = new
 
     @property
     def z1_hat(self) -> float:
@@ -345,7 +398,7 @@ class ManipulatorObserver:
     @property
     def d1_hat(self) -> float:
         """d1_hat = S mu_hat."""
-        return sum(s * mu for s, mu in zip(self._S, self.state[2:]))
+        return self._d1_of(self.state)
 
     @property
     def y_dot_hat(self) -> float:

@@ -41,13 +41,14 @@ class CdfObserver(BlockSlave):
             *(VariableSpec(n, "output", 0.0, f"Estimate of the exosystem state mu, entry {n[7:-1]}") for n in MU_HAT),
             VariableSpec("d1_hat", "output", 0.0, "Estimate of d1: S mu_hat", "rad/s2"),
             VariableSpec("y_dot_hat", "output", 0.0, "Velocity estimate z2_hat - (sigma/a) y", "rad/s"),
-            VariableSpec("alpha", "parameter", 2.0, "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
+            VariableSpec("alpha", "parameter", 2.0,
+                         "Observer design parameter: every eigenvalue of F - L C at -alpha (>= 1)", "1/s"),
             *physical_parameters(),
             *disturbance_model_parameters(with_mu0=False),
             VariableSpec("input_hold", "parameter", "extrapolate",
                          f"How y is held over a step: {', '.join(INPUT_HOLDS)} (see README)"),
-            *(VariableSpec(n, "calculatedParameter", 0.0, f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q")
-              for n in GAINS),
+            *(VariableSpec(n, "calculatedParameter", 0.0,
+                           f"Observer gain L (Ackermann), entry {n[2:-1]}; 0 beyond m + q") for n in GAINS),
         ]
         super().__init__(variables, **kwargs)
         self.core: ManipulatorObserver | None = None
@@ -88,21 +89,22 @@ class CdfObserver(BlockSlave):
                 pass  # reported at exitInitializationMode
 
     def _core_for(self, step_size: float) -> ManipulatorObserver:
+        """The core discretised for step_size (kept for a step size equal to 1e-12 relative)."""
         core = self.core
-        if core is None or not math.isclose(core.h, step_size, rel_tol=1e-12):
-            fresh = ManipulatorObserver(h=step_size, **self._build)
-            if core is not None:  # a new step size keeps the estimate and the last sample
-                fresh.state, fresh.previous_y, fresh.y_end = core.state, core.previous_y, core.y_end
-            else:
-                fresh.reset(float(self.values["y"]))
-            self.core = core = fresh
+        if core is None:
+            core = self.core = ManipulatorObserver(h=step_size, **self._build)
+            core.reset(float(self.values["y"]))
+        elif not math.isclose(core.h, step_size, rel_tol=1e-12):
+            core.set_sampling_period(step_size)  # a new step size keeps the estimate and the last sample
         return core
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self.inputs_finite(current_time):
             return False
         values = self.values
-        core = self._core_for(step_size)
+        core = self.core
+        if core is None or step_size != core.h:
+            core = self._core_for(step_size)
         core.step(float(values["y"]), float(values["u"]))
         state = core.state
         values["z1_hat"], values["z2_hat"] = state[0], state[1]
@@ -110,7 +112,7 @@ class CdfObserver(BlockSlave):
             values[name] = mu
         values["d1_hat"] = core.d1_hat
         values["y_dot_hat"] = core.y_dot_hat
-        if not all(math.isfinite(v) for v in state):
+        if not all(map(math.isfinite, state)):
             self.fail(f"estimate became non-finite at t = {current_time + step_size}")
             return False
         return True

@@ -1,6 +1,6 @@
 """Single-link manipulator (30) with the heterogeneous disturbances of (15)-(16).
 
-Pure numerics (numpy/scipy, no FMI).
+Pure numerics (no FMI; numpy/scipy only at initialisation).
 
     y'' + (sigma/a) y' + (Mgl/a) sin y = u/a + d1(t) + d2(t)            (30)
     mu' = W mu,  d1 = S mu                                               (16)
@@ -10,22 +10,38 @@ signal (the paper leaves it unknown; NOTES.md fixes the triangle used here). The
 mechanical state [y, y'] is integrated with classical RK4 at fixed sub-steps of at
 most `max_substep`, with u held over the communication step. Every time instant is
 computed from an integer count (start + k * dt), never accumulated.
+
+The per-step work is plain Python floats (for this size numpy's per-call overhead costs
+more than the arithmetic): everything that depends only on the parameters and the
+step size (the propagators, dt/2, dt/6, u/a, the d2 constants) is computed once, the
+q-dependent sums are written out for the given q (fascdf_common.unrolled), and d1, d2 at
+the end of a step are kept, so the next step starts from them. Each operation is the one
+of the formula as written, in the same order, so the results do not depend on how the
+work is arranged (tests/test_fast_cores.py checks them against the former sum()-based
+implementation bit for bit).
 """
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
 from fascdf_common.manipulator import ManipulatorParameters
+from fascdf_common.unrolled import compile_function, dot, names
 
 D2_SHAPES = ("triangle", "square", "sine", "none")
 
 #: Default RK4 sub-step: the paper's sampling period.
 DEFAULT_MAX_SUBSTEP = 1e-4
+#: Step sizes whose sub-step plan (propagators) a plant keeps; a master varying h freely
+#: recomputes them, a fixed-step or few-step-size run computes each once.
+MAX_CACHED_STEP_SIZES = 64
+#: Section 5's physical parameters (a frozen dataclass, so one shared default is safe).
+DEFAULT_PARAMETERS = ManipulatorParameters()
 
 
 @dataclass(frozen=True)
@@ -48,14 +64,46 @@ class BoundedDisturbance:
             raise ValueError(f"d2_frequency must be finite and > 0 [Hz], got {self.frequency}")
 
     def __call__(self, t: float) -> float:
-        if self.shape == "none" or self.amplitude == 0.0:
-            return 0.0
-        s = math.sin(2.0 * math.pi * self.frequency * t)
-        if self.shape == "triangle":
-            return self.amplitude * (2.0 / math.pi) * math.asin(max(-1.0, min(1.0, s)))
-        if self.shape == "square":
-            return self.amplitude * (1.0 if s > 0.0 else -1.0 if s < 0.0 else 0.0)
-        return self.amplitude * s
+        return disturbance_function(self.shape, self.amplitude, self.frequency)(t)
+
+    def as_function(self) -> Callable[[float], float]:
+        """d2 as a function of t alone, with its constants computed once (see disturbance_function)."""
+        return disturbance_function(self.shape, self.amplitude, self.frequency)
+
+
+@functools.lru_cache(maxsize=64)
+def disturbance_function(shape: str, amplitude: float, frequency: float) -> Callable[[float], float]:
+    """d2(t) of BoundedDisturbance with 2 pi f and A (2/pi) computed once.
+
+    The operations of the formulas, in their order: s = sin((2 pi f) t), then
+    (A (2/pi)) asin(s), A sign(s) or A s.
+    """
+    if shape == "none" or amplitude == 0.0:
+        return _zero
+    sin, asin = math.sin, math.asin
+    omega = 2.0 * math.pi * frequency
+    if shape == "triangle":
+        scale = amplitude * (2.0 / math.pi)
+
+        def triangle(t: float) -> float:
+            s = sin(omega * t)
+            if not -1.0 <= s <= 1.0:  # never for a finite t; kept for NaN, which clamps as before
+                s = max(-1.0, min(1.0, s))
+            return scale * asin(s)
+        return triangle
+    if shape == "square":
+        def square(t: float) -> float:
+            s = sin(omega * t)
+            return amplitude * (1.0 if s > 0.0 else -1.0 if s < 0.0 else 0.0)
+        return square
+
+    def sine(t: float) -> float:
+        return amplitude * sin(omega * t)
+    return sine
+
+
+def _zero(t: float) -> float:
+    return 0.0
 
 
 def check_exosystem(W: np.ndarray, S: np.ndarray, mu0: np.ndarray) -> None:
@@ -68,12 +116,51 @@ def check_exosystem(W: np.ndarray, S: np.ndarray, mu0: np.ndarray) -> None:
         raise ValueError("W, S and mu0 must be finite")
 
 
+#: What the exosystem contributes to one RK4 sub-step: mu -> (S mu(t + dt/2), S mu(t + dt), mu(t + dt)).
+ExosystemSubstep = Callable[[list[float]], tuple[float, float, list[float]]]
+
+
+@functools.cache
+def exosystem_kernels(q: int) -> tuple[Callable[..., ExosystemSubstep], Callable[..., Callable[[list[float]], float]]]:
+    """Written-out exosystem arithmetic for order q: two factories binding the constants.
+
+    make_substep(full, s_half, s_full) gives mu -> (s_half . mu, s_full . mu, full mu)
+    with full = expm(W dt), s_half = S expm(W dt/2), s_full = S expm(W dt); make_output(S)
+    gives mu -> S . mu. Each dot product is 0.0 + c0 m0 + c1 m1 + ... (left to right).
+    """
+    m, h, e, s = names("m", q), names("h", q), names("e", q), names("s", q)
+    unpack = ", ".join(m) + ("," if q == 1 else "")
+    rows = [dot([f"f{i}_{j}" for j in range(q)], m) for i in range(q)]
+    substep = "\n".join([
+        "def make_substep(full, s_half, s_full):",
+        *(f"    f{i}_{j} = full[{i}][{j}]" for i in range(q) for j in range(q)),
+        *(f"    {h[j]}, {e[j]} = s_half[{j}], s_full[{j}]" for j in range(q)),
+        "    def substep(mu):",
+        f"        {unpack} = mu",
+        f"        return {dot(h, m)}, {dot(e, m)}, [{', '.join(rows)}]",
+        "    return substep",
+    ])
+    output = "\n".join([
+        "def make_output(s_row):",
+        *(f"    {s[j]} = s_row[{j}]" for j in range(q)),
+        "    def output(mu):",
+        f"        {unpack} = mu",
+        f"        return {dot(s, m)}",
+        "    return output",
+    ])
+    return compile_function("make_substep", substep), compile_function("make_output", output)
+
+
 class ManipulatorPlant:
-    """The plant (30) with d1 from (16) and d2 bounded; `advance` integrates one step."""
+    """The plant (30) with d1 from (16) and d2 bounded; `advance` integrates one step.
+
+    After construction and after each `advance`: y, y_dot, mu, d1 = S mu and d2_value =
+    d2(time) are the values at `time`.
+    """
 
     def __init__(
         self,
-        params: ManipulatorParameters = ManipulatorParameters(),
+        params: ManipulatorParameters = DEFAULT_PARAMETERS,
         y0: float = 0.5,
         y_dot0: float = -0.2,
         W: Sequence[Sequence[float]] = ((0.0, 1.0), (-1.0, 0.0)),
@@ -101,32 +188,34 @@ class ManipulatorPlant:
         self._kd = params.damping_ratio
         self._kg = params.gravity_gain
         self._inv_a = 1.0 / params.a
-        self._S = [float(v) for v in S_arr]
-        self._propagators: dict[float, tuple[list[list[float]], list[float], list[float]]] = {}
+        self._d2_of = d2.as_function()
+        self._make_substep, make_output = exosystem_kernels(W_arr.shape[0])
+        self._d1_of = make_output([float(v) for v in S_arr])
+        #: step -> (sub-steps n, dt, dt/2, dt/6, exosystem sub-step), computed at its first use
+        self._plans: dict[float, tuple[int, float, float, float, ExosystemSubstep]] = {}
         self.start_time = float(start_time)
         self.y = float(y0)
         self.y_dot = float(y_dot0)
         self.mu = [float(v) for v in mu0_arr]
         self.time = self.start_time
+        self.d1 = self._d1_of(self.mu)
+        self.d2_value = self._d2_of(self.time)
 
-    # -- exosystem ------------------------------------------------------------------
-    def _exo_propagators(self, dt: float) -> tuple[list[list[float]], list[float], list[float]]:
-        """expm(W dt), S expm(W dt/2) and S expm(W dt) as float lists, cached per sub-step."""
-        cached = self._propagators.get(dt)
-        if cached is None:
-            full = expm(self.W * dt)
-            cached = ([[float(v) for v in row] for row in full],
-                      [float(v) for v in self.S @ expm(self.W * (0.5 * dt))],
-                      [float(v) for v in self.S @ full])
-            self._propagators[dt] = cached
-        return cached
-
-    @property
-    def d1(self) -> float:
-        return sum(s * m for s, m in zip(self._S, self.mu))
+    def _plan(self, step: float) -> tuple[int, float, float, float, ExosystemSubstep]:
+        """The sub-steps of a communication step and the exosystem propagators for them."""
+        n = self.substeps_for(step)
+        dt = step / n
+        full = expm(self.W * dt)
+        substep = self._make_substep([[float(v) for v in row] for row in full],
+                                     [float(v) for v in self.S @ expm(self.W * (0.5 * dt))],
+                                     [float(v) for v in self.S @ full])
+        if len(self._plans) >= MAX_CACHED_STEP_SIZES:  # a master varying h freely: keep memory bounded
+            self._plans.clear()
+        plan = self._plans[step] = (n, dt, 0.5 * dt, dt / 6.0, substep)
+        return plan
 
     def d2_at(self, t: float) -> float:
-        return self.d2(t)
+        return self._d2_of(t)
 
     def acceleration(self, y: float, y_dot: float, u: float, d: float) -> float:
         """y'' from (30)."""
@@ -138,30 +227,41 @@ class ManipulatorPlant:
         return max(1, math.ceil(step / self.max_substep * (1.0 - 1e-12)))
 
     def advance(self, current_time: float, step: float, u: float) -> None:
-        """Integrate from current_time to current_time + step with u held."""
+        """Integrate from current_time to current_time + step with u held.
+
+        Stage accelerations are acceleration() written out with u/a computed once:
+        u/a - (sigma/a) v - (Mgl/a) sin y + d, left to right.
+        """
         if not (step > 0.0):
             raise ValueError(f"step must be > 0, got {step}")
-        n = self.substeps_for(step)
-        dt = step / n
-        full, s_half, s_full = self._exo_propagators(dt)
-        d2 = self.d2
-        acceleration = self.acceleration
+        plan = self._plans.get(step)
+        n, dt, half_dt, sixth_dt, exosystem = plan if plan is not None else self._plan(step)
+        d2, sin = self._d2_of, math.sin
+        kd, kg, u_a = self._kd, self._kg, u * self._inv_a
         y, v, mu = self.y, self.y_dot, self.mu
-        d_start = sum(s * m for s, m in zip(self._S, mu)) + d2(current_time)
+        if current_time == self.time:  # continuing: d1 and d2 at this instant are known
+            d_start = self.d1 + self.d2_value
+        else:
+            d_start = self._d1_of(mu) + d2(current_time)
+        d2_end = 0.0
         for j in range(n):
-            t0 = current_time + j * dt
-            d_mid = sum(s * m for s, m in zip(s_half, mu)) + d2(t0 + 0.5 * dt)
-            d_end = sum(s * m for s, m in zip(s_full, mu)) + d2(current_time + (j + 1) * dt)
-            k1y, k1v = v, acceleration(y, v, u, d_start)
-            y2, v2 = y + 0.5 * dt * k1y, v + 0.5 * dt * k1v
-            k2y, k2v = v2, acceleration(y2, v2, u, d_mid)
-            y3, v3 = y + 0.5 * dt * k2y, v + 0.5 * dt * k2v
-            k3y, k3v = v3, acceleration(y3, v3, u, d_mid)
-            y4, v4 = y + dt * k3y, v + dt * k3v
-            k4y, k4v = v4, acceleration(y4, v4, u, d_end)
-            y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
-            v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
-            mu = [sum(a * m for a, m in zip(row, mu)) for row in full]
+            d1_mid, d1_end, mu_end = exosystem(mu)
+            d_mid = d1_mid + d2(current_time + j * dt + half_dt)
+            d2_end = d2(current_time + (j + 1) * dt)
+            d_end = d1_end + d2_end
+            a1 = u_a - kd * v - kg * sin(y) + d_start
+            y2, v2 = y + half_dt * v, v + half_dt * a1
+            a2 = u_a - kd * v2 - kg * sin(y2) + d_mid
+            y3, v3 = y + half_dt * v2, v + half_dt * a2
+            a3 = u_a - kd * v3 - kg * sin(y3) + d_mid
+            y4, v4 = y + dt * v3, v + dt * a3
+            a4 = u_a - kd * v4 - kg * sin(y4) + d_end
+            y += sixth_dt * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v += sixth_dt * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            mu = mu_end
             d_start = d_end
-        self.y, self.y_dot, self.mu = y, v, mu
-        self.time = current_time + step
+        end_time = current_time + step
+        self.y, self.y_dot, self.mu, self.time = y, v, mu, end_time
+        self.d1 = self._d1_of(mu)
+        # the last sub-step ends at current_time + n dt, which is end_time unless n dt rounds
+        self.d2_value = d2_end if current_time + n * dt == end_time else d2(end_time)

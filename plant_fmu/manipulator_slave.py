@@ -68,7 +68,7 @@ class Manipulator(BlockSlave):
         self.values["y"] = plant.y
         self.values["y_dot"] = plant.y_dot
         self.values["d1"] = plant.d1
-        self.values["d2"] = plant.d2_at(plant.time)
+        self.values["d2"] = plant.d2_value
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self.inputs_finite(current_time):
