@@ -22,7 +22,9 @@ fed the same numbers. Rows:
 on a shared machine it leaves out time spent waiting for a core; wall time is recorded
 too), repeats alternate reference and new, and a cost is the median over the repeats
 minus the median of an empty loop of the same shape, divided by the number of steps.
-The ratio is new / reference; the target is at most 0.5 per core. The child also checks
+The ratio is new / reference; the target is at most 0.5 per core (the core rows); the FMU
+class rows also time the shared glue (fascdf_common.fmi_slave: set_real, get_real,
+inputs_finite), which the kernels do not change, and carry no target. The child also checks
 how many steps the new and the reference FMU classes publish different values at
 (untimed, in lockstep over the whole run).
 """
@@ -52,6 +54,9 @@ from fascdf.files import atomic_write  # noqa: E402 (after the path setup)
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "core_speed.json"
 MARKER = "CORE_SPEED_RESULT "
 TARGET_RATIO = 0.5
+#: the rows the target applies to: each core's per-step cost, called alone and with its outputs read
+TARGET_ROWS = ("plant_call", "plant_outputs", "observer_call", "observer_outputs", "controller_call",
+               "controller_outputs")
 KINDS = ("reference", "new")
 BLOCKS = ("plant", "observer", "controller")
 #: row key -> label
@@ -286,8 +291,11 @@ def summarise(result: dict[str, Any]) -> dict[str, Any]:
             row[f"{kind}_wall_s"] = [s[1] for s in samples]
         row["ratio"] = row["new_us_per_step"] / row["reference_us_per_step"]
         row["wall_ratio"] = row["new_wall_us_per_step"] / row["reference_wall_us_per_step"]
-        row["target"] = f"ratio <= {TARGET_RATIO}"
-        row["result"] = "PASS" if row["ratio"] <= TARGET_RATIO else "FAIL"
+        if key in TARGET_ROWS:  # the target is per core; the FMU class rows are measured for information
+            row["target"] = f"ratio <= {TARGET_RATIO}"
+            row["result"] = "PASS" if row["ratio"] <= TARGET_RATIO else "FAIL"
+        else:
+            row["target"] = row["result"] = "(no target)"
         rows[key] = row
     fmu_sum = {kind: sum(rows[f"{b}_fmu_class"][f"{kind}_us_per_step"] for b in BLOCKS) for kind in KINDS}
     return {"rows": rows, "empty_loop_cpu_s": {name: cpu for name, (cpu, _) in empty.items()},
@@ -296,7 +304,7 @@ def summarise(result: dict[str, Any]) -> dict[str, Any]:
 
 
 def table(summary: dict[str, Any]) -> str:
-    lines = ["| row | reference [us/step] | new [us/step] | ratio new/ref (CPU) | ratio (wall) | target <= 0.5 |",
+    lines = ["| row | reference [us/step] | new [us/step] | ratio new/ref (CPU) | ratio (wall) | ratio <= 0.5 |",
              "|---|---|---|---|---|---|"]
     for row in summary["rows"].values():
         lines.append(f"| {row['label']} | {row['reference_us_per_step']:.2f} | {row['new_us_per_step']:.2f} | "

@@ -123,6 +123,8 @@ class FasControlLaw:
         self._z2_gain = 2.0 * r - kd             # (2r - sigma/a), the factor of z2_hat in (38)
         self._minus_a = -self._a
         self._reference = reference.coefficients()
+        # control() writes tau out unless a subclass redefines tau() (as the tests' printed-erratum form does)
+        self._tau_is_37 = type(self).tau is FasControlLaw.tau
 
     def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
         """tau of (37), corrected per NOTES.md."""
@@ -142,6 +144,9 @@ class FasControlLaw:
         yd_dot = p_dot + (c2_minus_c1 - c2 * t) * e
         yd_ddot = A * s - 2.0 * yd_dot - yd
         beta = y - yd
-        tau = self.tau(y, beta, yd_dot, yd_ddot)
+        if self._tau_is_37:  # tau(), written out
+            tau = self._r_squared * beta - self._kg * sin(y) - yd_ddot - self._two_r * yd_dot - self._kd_gain * y
+        else:
+            tau = self.tau(y, beta, yd_dot, yd_ddot)
         u = self._minus_a * (tau + self._z2_gain * z2_hat + d1_hat)
         return _new_tuple(ControlOutput, (u, beta, yd, yd_dot, yd_ddot))

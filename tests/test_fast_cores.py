@@ -227,6 +227,19 @@ def test_controller_matches_reference(amplitude: float, omega: float, r: float) 
         assert_agree(Reference(amplitude, omega)(t), ReferenceTrajectory(amplitude, omega)(t), f"y_d at t = {t}")
 
 
+def test_controller_subclass_tau_is_used() -> None:
+    """control() writes tau out, but a subclass that redefines tau() (as tests/test_cores.py's
+    printed-erratum form does) gets its own tau."""
+    class ZeroTau(FasControlLaw):
+        def tau(self, y: float, beta: float, yd_dot: float, yd_ddot: float) -> float:
+            return 0.0
+
+    out = ZeroTau(PARAMS, 7.0).control(2.0, 0.3, 0.4, -0.1)
+    kd = PARAMS.sigma / PARAMS.a
+    assert out.u == -PARAMS.a * (0.0 + (2.0 * 7.0 - kd) * 0.4 + -0.1)
+    assert FasControlLaw(PARAMS, 7.0).control(2.0, 0.3, 0.4, -0.1).u != out.u
+
+
 # ========================================================================================
 # 5. The same parameter checks and messages
 # ========================================================================================
