@@ -22,8 +22,8 @@ quick tier's 3 s run checks the signals with the same tolerances.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import monolithic_reference as monolithic
@@ -37,8 +37,9 @@ from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import assemble
 
 REFERENCE = Path(__file__).resolve().parent / "reference"
-sys.path.insert(0, str(REFERENCE))
-import generate  # noqa: E402  (tests/reference/generate.py)
+_spec = importlib.util.spec_from_file_location("reference_generate", REFERENCE / "generate.py")
+generate = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(generate)
 
 INDEX_TOLERANCE = {"rmse_beta": 5e-5, "rmse_delta": 2e-7, "rmse_d1": 1e-8, "G_u": 7e-5}
 SIGNAL_TOLERANCE = {"beta": 4.5e-5, "delta": 1.3e-6, "d1_tilde": 1.6e-7, "u": 3.7e-4}
