@@ -121,7 +121,32 @@ def results_alpha() -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- performance (docs/performance.md) ---------------------------------------------------------
+def newest(pattern: str) -> tuple[str, Any]:
+    """The newest dated result file matching pattern (names end in -YYYY-MM-DD.json)."""
+    paths = sorted((ROOT / "benchmarks" / "results").glob(pattern))
+    if not paths:
+        raise SystemExit(f"no benchmarks/results/{pattern}: run the benchmark first")
+    return paths[-1].relative_to(ROOT).as_posix(), json.loads(paths[-1].read_text())
+
+
+def bench_table() -> str:
+    name, document = newest("bench-*.json")
+    versions = ", ".join(f"{k} {v}" for k, v in document.get("versions", {}).items())
+    lines = [f"From [`{name}`](../{name}) ({document['date']}; {versions}):", "", document["table_markdown"].rstrip()]
+    return "\n".join(lines) + "\n"
+
+
+def bench_profile() -> str:
+    name, document = newest("bench-*.json")
+    if "profile_markdown" not in document:
+        return f"`{name}` has no profile (run the benchmark with --profile).\n"
+    return document["profile_markdown"].rstrip() + "\n"
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
+    "bench-table": bench_table,
+    "bench-profile": bench_profile,
     "results-indexes": results_indexes,
     "results-compare": results_compare,
     "results-reference": results_reference,
