@@ -104,6 +104,10 @@ class RigLink:
     def name(self) -> str:
         return f"rig {self.host}:{self.port} ({self.mode})"
 
+    @property
+    def is_open(self) -> bool:
+        return self.sock is not None
+
     # -- socket -----------------------------------------------------------------------------
     def open(self) -> None:
         family, kind, proto, _, address = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]

@@ -2,10 +2,12 @@
 
 Same input (u) and outputs (y, y_dot, d1, d2) and the same plant parameters as
 `Manipulator`, so a scenario swaps it in for the plant. The values come from a rig's
-real-time simulator over UDP (rig_fmu.protocol, rig_fmu.link): the plant parameters go
-to the rig in a CONFIG datagram at fmi2ExitInitializationMode; every fmi2DoStep sends
+real-time simulator, over UDP (`transport = "udp"`: rig_fmu.protocol, rig_fmu.link) or
+OPC UA (`transport = "opcua"`: rig_fmu.opcua_link, the node map rig_fmu.opcua_nodes):
+the plant parameters go to the rig at fmi2ExitInitializationMode; every fmi2DoStep sends
 the torque and takes the rig's state (lockstep: waits for the rig to advance exactly
-the step; free: the newest state the rig sent). Link counters are outputs too.
+the step; free: the newest state the rig sent). Link counters are outputs too. A
+password is never a parameter: `password_env` names the environment variable holding it.
 
 Failures never raise out of a callback (pythonfmu would turn that into fmi2Fatal): a
 silent or faulty rig makes fmi2DoStep log an Error naming the rig, the last sequence
@@ -17,7 +19,9 @@ slave being freed without fmi2Terminate or the process exiting (weakref.finalize
 from __future__ import annotations
 
 import math
+import os
 import weakref
+from pathlib import Path
 from typing import Any
 
 from fascdf_common.fmi_slave import BlockSlave, ParameterError, VariableSpec
@@ -25,8 +29,14 @@ from fascdf_common.manipulator_interface import (
     disturbance_model_parameters, initial_plant_outputs, physical_parameters, read_disturbance_order,
     read_physical_parameters)
 from pythonfmu.enums import Fmi2Status
-from rig_fmu import protocol
+from rig_fmu import opcua_nodes, protocol
 from rig_fmu.link import RigError, RigLink
+
+TRANSPORTS = ("udp", "opcua")
+#: Kept in step with rig_fmu.opcua_link (not imported here: asyncua loads only for transport opcua).
+OPCUA_SECURITY = ("none", "sign", "sign-encrypt")
+OPCUA_FILES = ("client_cert.pem", "client_key.pem", "server_cert.pem")
+DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840/fascdf/rig"
 
 #: Link counters published as Real outputs (so the master records them), name -> description.
 COUNTER_OUTPUTS = (
@@ -47,9 +57,9 @@ COUNTER_OUTPUTS = (
 )
 
 
-def _stop_if_running(link: RigLink) -> None:
+def _stop_if_running(link: Any) -> None:
     """Last resort when the slave goes away (or the process exits) without fmi2Terminate."""
-    if link.sock is not None and not link.stopped:
+    if link.is_open and not link.stopped:
         link.stop(wait=0.0)
     link.close()
 
@@ -59,7 +69,7 @@ class RigInterface(BlockSlave):
 
     author = "fascdf"
     description = ("Rig interface: the Manipulator plant's interface served by a rig's real-time simulator "
-                   "over UDP (lockstep or free-running)")
+                   "over UDP or OPC UA (lockstep or free-running)")
     output_dependencies = {name: () for name in ("y", "y_dot", "d1", "d2", *(n for n, _ in COUNTER_OUTPUTS))}
     # in initialisation mode the outputs follow the parameters, as the plant's do
     initial_dependencies = {"y": ("y0",), "y_dot": ("y_dot0",), "d1": ("q", "S[*]", "mu0[*]"),
@@ -90,9 +100,24 @@ class RigInterface(BlockSlave):
             VariableSpec("dead_timeout", "parameter", 1.0, "Stop the run after this long without a usable reply", "s"),
             VariableSpec("max_degraded_fraction", "parameter", 0.05,
                          "Fraction of degraded steps above which the run is flagged degraded (warning, output degraded)"),
+            VariableSpec("transport", "parameter", "udp", "udp (the datagram protocol: host, port) or opcua "
+                         "(an OPC UA server: endpoint, security, node_map)"),
+            VariableSpec("endpoint", "parameter", DEFAULT_ENDPOINT, "opcua: the rig's OPC UA endpoint URL"),
+            VariableSpec("security", "parameter", "none",
+                         "opcua: none, sign or sign-encrypt (Basic256Sha256; needs certificates)"),
+            VariableSpec("certificates", "parameter", "", "opcua: folder with client_cert.pem, client_key.pem and "
+                         "the rig's server_cert.pem (trusted)"),
+            VariableSpec("username", "parameter", "", "opcua: user name of the session (empty: anonymous)"),
+            VariableSpec("password_env", "parameter", "", "opcua: NAME of the environment variable that holds the "
+                         "password (the password itself is never a parameter)"),
+            VariableSpec("node_map", "parameter", "", "opcua: path of the TOML node map (empty: the emulator's, "
+                         "rig_fmu/opcua_nodes.toml)"),
+            VariableSpec("publishing_interval", "parameter", 0.0, "opcua, free: the subscription's publishing "
+                         "interval (0: every change as it comes)", "s"),
         ]
         super().__init__(variables, **kwargs)
-        self.link: RigLink | None = None
+        self.link: Any = None      # RigLink or OpcUaLink: the same interface
+        self.node_map: opcua_nodes.NodeMap | None = None
         self.start_time = 0.0
         self.pending_error: str | None = None
         self.warned_degraded = False
@@ -134,19 +159,73 @@ class RigInterface(BlockSlave):
             raise ParameterError(f"dead_timeout must be > reply_timeout ({reply} s), got {dead}")
         if not 0.0 <= self.real("max_degraded_fraction") <= 1.0:
             raise ParameterError(f"max_degraded_fraction must be in [0, 1], got {values['max_degraded_fraction']}")
+        if values["transport"] not in TRANSPORTS:
+            raise ParameterError(f"transport must be udp or opcua, got {values['transport']!r}")
+        if values["transport"] == "opcua":
+            self._check_opcua()
+
+    def _check_opcua(self) -> None:
+        values = self.values
+        if not str(values["endpoint"]).startswith("opc.tcp://"):
+            raise ParameterError(f"endpoint must be an opc.tcp:// URL, e.g. {DEFAULT_ENDPOINT}, got {values['endpoint']!r}")
+        security = values["security"]
+        if security not in OPCUA_SECURITY:
+            raise ParameterError(f"security must be one of {', '.join(OPCUA_SECURITY)}, got {security!r}")
+        if security != "none":
+            folder = Path(str(values["certificates"]))
+            if not str(values["certificates"]) or not folder.is_dir():
+                raise ParameterError(f"security {security} needs certificates = a folder with {', '.join(OPCUA_FILES)}"
+                                     f" (fascdf rig-emulator --make-certs DIR writes one), got {values['certificates']!r}")
+            for name in OPCUA_FILES:
+                if not (folder / name).is_file():
+                    raise ParameterError(f"certificates: {folder / name} is missing (the folder holds "
+                                         f"{', '.join(OPCUA_FILES)})")
+        if values["username"]:
+            if security == "none":
+                raise ParameterError("username: a password never travels over an unsecured channel; set security "
+                                     "to sign or sign-encrypt")
+            variable = str(values["password_env"])
+            if not variable:
+                raise ParameterError("username needs password_env, the NAME of the environment variable holding "
+                                     "the password")
+            if not os.environ.get(variable):
+                raise ParameterError(f"password_env: the environment variable {variable} is not set (or empty) in "
+                                     f"the process that runs the FMU; export it before the run")
+        elif values["password_env"]:
+            raise ParameterError("password_env is set but username is empty; give both, or neither")
+        if not self.real("publishing_interval") >= 0.0:
+            raise ParameterError(f"publishing_interval must be >= 0 [s], got {values['publishing_interval']}")
+        try:
+            self.node_map = opcua_nodes.load_node_map(str(values["node_map"]) or None)
+        except opcua_nodes.NodeMapError as error:
+            raise ParameterError(str(error)) from None
+
+    def _make_link(self) -> Any:
+        values = self.values
+        if values["transport"] == "udp":
+            return RigLink(str(values["host"]).strip(), values["port"], values["mode"], self.real("reply_timeout"),
+                           self.real("dead_timeout"))
+        from rig_fmu.opcua_link import OpcUaLink
+
+        password = os.environ.get(str(values["password_env"])) if values["username"] else None
+        return OpcUaLink(str(values["endpoint"]), values["mode"], self.real("reply_timeout"), self.real("dead_timeout"),
+                         self.node_map, security=values["security"], certificates=str(values["certificates"]),
+                         username=str(values["username"]), password=password,
+                         publishing_interval=self.real("publishing_interval"))
 
     def exit_initialization_mode(self) -> None:
         super().exit_initialization_mode()  # parameter checks (ParameterError as every block)
         values = self.values
         try:
-            self.link = RigLink(str(values["host"]).strip(), values["port"], values["mode"],
-                                self.real("reply_timeout"), self.real("dead_timeout"))
+            self.link = self._make_link()
             weakref.finalize(self, _stop_if_running, self.link)   # also runs at interpreter exit
             state = self.link.configure(values, self.start_time)
-        except (RigError, OSError) as error:
+        except (RigError, OSError, ImportError) as error:
             # Not raised (that would be fmi2Fatal): the first fmi2DoStep reports it.
-            text = str(error) if isinstance(error, RigError) else \
-                f"rig {values['host']}:{values['port']} unreachable: {error}"
+            where = values["endpoint"] if values["transport"] == "opcua" else f"{values['host']}:{values['port']}"
+            text = str(error) if isinstance(error, RigError) else f"rig {where} unreachable: {error}"
+            if isinstance(error, ImportError):
+                text = f"transport opcua needs asyncua and cryptography in the Python that runs the FMU ({error})"
             self.pending_error = f"configuration failed: {text}"
             if self.link is not None:
                 self.link.stop(wait=0.0)

@@ -1,0 +1,635 @@
+"""Host side of the rig over OPC UA (asyncua): the link of the RigInterface when transport = "opcua".
+
+The same interface as rig_fmu.link.RigLink (configure, step_lockstep, step_free, stop,
+close, the counters), so the slave drives either. asyncua runs on an event loop in a
+thread of its own (OpcUaLoop); the FMU's thread hands it requests and waits with a
+timeout, so a silent rig never blocks a step longer than dead_timeout.
+
+- lockstep: every step calls the rig's Step(sequence, t, h, u) and waits for its state. TCP
+  loses nothing, so a reply is either there or the connection broke: then the link
+  reconnects (within dead_timeout) and calls the same Step again (the rig answers a
+  repeated sequence from its cache, it never advances twice); that counts as a
+  retransmission. A reply later than reply_timeout is counted late and the step degraded.
+- free: every step writes u (newest value wins, one write in flight) and takes the newest
+  state the subscription delivered; with none, the last value is held. A state whose
+  transit (source timestamp to arrival, less the fastest transit seen, so the clocks
+  need no synchronisation) exceeds reply_timeout is late and not used.
+
+Either way: no usable reply for dead_timeout raises RigSilent; a rig whose ServerStatus
+StartTime changed across a reconnection has restarted (its state is gone): RigFault.
+"""
+from __future__ import annotations
+
+import asyncio
+import collections
+import concurrent.futures
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Coroutine
+
+from rig_fmu import opcua_nodes as nm
+from rig_fmu import protocol as p
+from rig_fmu.link import MIN_STEPS_FOR_DEGRADED, Counters, RigError, RigFault, RigSilent, RigState
+
+SECURITY_MODES = ("none", "sign", "sign-encrypt")
+#: The files in the `certificates` folder (rig_fmu/README.md, "Certificates").
+CLIENT_CERT, CLIENT_KEY, SERVER_CERT = "client_cert.pem", "client_key.pem", "server_cert.pem"
+DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840/fascdf/rig"
+SESSION_TIMEOUT_MS = 60_000
+SERVER_START_TIME = 2257           # ns=0;i=2257, Server/ServerStatus/StartTime
+STOP_FALLBACK_WAIT = 0.5
+
+# asyncua logs through `logging`; without a handler anywhere Python prints its warnings on
+# stderr. A library adds a NullHandler: the host's own logging configuration still applies.
+logging.getLogger("asyncua").addHandler(logging.NullHandler())
+
+
+class OpcUaLoop:
+    """An asyncio event loop in a daemon thread; run() waits for a coroutine with a timeout."""
+
+    def __init__(self) -> None:
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self._run, name="fascdf-rig-opcua", daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self.loop)
+        self.loop.run_forever()
+
+    def submit(self, coroutine: Coroutine) -> concurrent.futures.Future:
+        return asyncio.run_coroutine_threadsafe(coroutine, self.loop)
+
+    def run(self, coroutine: Coroutine, timeout: float) -> Any:
+        """The coroutine's result; TimeoutError (the coroutine cancelled) after timeout s."""
+        future = self.submit(coroutine)
+        try:
+            return future.result(timeout)
+        except concurrent.futures.TimeoutError:
+            future.cancel()
+            raise TimeoutError from None
+
+    def call_soon(self, callback: Callable, *args: Any) -> None:
+        self.loop.call_soon_threadsafe(callback, *args)
+
+    def close(self) -> None:
+        if self.loop.is_closed():
+            return
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(2.0)
+        if not self.thread.is_alive():
+            self.loop.close()
+
+
+def _describe(error: BaseException) -> str:
+    """An asyncua/OS error as words (status code names as OPC UA gives them)."""
+    name = type(error).__name__
+    text = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    if isinstance(error, ConnectionRefusedError):
+        return "connection refused: nothing listens there"
+    if isinstance(error, (TimeoutError, asyncio.TimeoutError)):
+        return "no answer (timeout)"
+    return f"{name}: {text}" if text and text != name else name
+
+
+def _certificate_uri(path: Path) -> str | None:
+    from cryptography import x509
+
+    data = path.read_bytes()
+    cert = x509.load_pem_x509_certificate(data) if b"-----BEGIN" in data else x509.load_der_x509_certificate(data)
+    try:
+        names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return None
+    uris = names.get_values_for_type(x509.UniformResourceIdentifier)
+    return uris[0] if uris else None
+
+
+class _Connection:
+    """One asyncua session with the node map resolved (loop thread only)."""
+
+    def __init__(self, client: Any, nodes: dict[str, Any], methods: dict[str, Any], objects: dict[str, Any],
+                 start_time: Any) -> None:
+        self.client, self.nodes, self.methods, self.objects = client, nodes, methods, objects
+        self.start_time = start_time
+        self.subscription: Any = None
+
+
+class OpcUaLink:
+    """An OPC UA link to one rig at endpoint, mode "lockstep" or "free"."""
+
+    def __init__(self, endpoint: str, mode: str, reply_timeout: float, dead_timeout: float, node_map: nm.NodeMap,
+                 security: str = "none", certificates: str = "", username: str = "", password: str | None = None,
+                 publishing_interval: float = 0.0, clock: Callable[[], float] = time.monotonic) -> None:
+        if mode not in p.MODES:
+            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
+        if security not in SECURITY_MODES:
+            raise ValueError(f"security must be one of {', '.join(SECURITY_MODES)}, got {security!r}")
+        self.endpoint, self.mode = endpoint, mode
+        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
+        self.node_map, self.security, self.certificates = node_map, security, certificates
+        self.username, self._password = username, password
+        self.publishing_interval = publishing_interval
+        self.clock = clock
+        self.counters = Counters()
+        self.tracker = p.SequenceTracker()
+        self.loop: OpcUaLoop | None = None
+        self.connection: _Connection | None = None
+        self.server_start_time: Any = None
+        self.state: RigState | None = None
+        self.command_sequence = 0
+        self.last_state_time = 0.0
+        self.configured = self.stopped = self.silent = False
+        self.tick = 0.0
+        self.reconnections = 0
+        # free-running: filled on the loop thread, read here (deque operations are atomic)
+        self._inbox: collections.deque[tuple[tuple[float, ...], float, float]] = collections.deque()
+        self._min_transit = float("inf")
+        self._u_wanted = 0.0
+        self._u_event: asyncio.Event | None = None
+        self._writer: asyncio.Future | None = None
+        self._write_error: BaseException | None = None
+        self._write_round_trip = 0.0
+        self._late_transit = 0.0
+        self._local_sequence = 0
+        self._lost_connection = ""
+
+    @property
+    def name(self) -> str:
+        return f"rig {self.endpoint} ({self.mode})"
+
+    @property
+    def is_open(self) -> bool:
+        return self.connection is not None
+
+    # -- connecting -------------------------------------------------------------------------------
+    async def _connect(self) -> _Connection:
+        from asyncua import Client, ua
+        from asyncua.crypto import security_policies
+
+        client = Client(self.endpoint, timeout=self.dead_timeout)
+        client.name = client.description = "fascdf RigInterface"
+        client.session_timeout = SESSION_TIMEOUT_MS
+        if self.security != "none":
+            folder = Path(self.certificates)
+            cert = folder / CLIENT_CERT
+            client.application_uri = _certificate_uri(cert) or "urn:fascdf:rig:interface"
+            mode = (ua.MessageSecurityMode.Sign if self.security == "sign"
+                    else ua.MessageSecurityMode.SignAndEncrypt)
+            await client.set_security(security_policies.SecurityPolicyBasic256Sha256, str(cert),
+                                      str(folder / CLIENT_KEY), server_certificate=str(folder / SERVER_CERT),
+                                      mode=mode)
+        if self.username:
+            client.set_user(self.username)
+            client.set_password(self._password or "")
+        await client.connect()
+        try:
+            return await self._resolve(client)
+        except BaseException:
+            await self._disconnect(client)
+            raise
+
+    async def _resolve(self, client: Any) -> _Connection:
+        from asyncua import ua
+
+        node_map = self.node_map
+        namespaces = await client.get_namespace_array()
+        if node_map.namespace not in namespaces:
+            raise RigFault(f"{self.name}: the server has no namespace {node_map.namespace!r} (node map "
+                           f"{node_map.source}; it has {', '.join(namespaces)})")
+        index = namespaces.index(node_map.namespace)
+
+        async def resolve(ref: nm.NodeRef, what: str) -> Any:
+            if ref.is_node_id:
+                text = ref.text
+                if text.startswith("nsu="):
+                    uri, rest = text[4:].split(";", 1)
+                    if uri not in namespaces:
+                        raise RigFault(f"{self.name}: node map {node_map.source}, {what} = {text!r}: the server has "
+                                       f"no namespace {uri!r}")
+                    text = f"ns={namespaces.index(uri)};{rest}"
+                return ua.NodeId.from_string(text)
+            try:
+                node = await client.nodes.objects.get_child(ref.path_elements(index))
+            except ua.UaStatusCodeError as error:
+                raise RigFault(f"{self.name}: node map {node_map.source}, {what} = {ref.text!r}: no such node on the "
+                               f"server ({_describe(error)}); browse it and fix the path") from None
+            return node.nodeid
+
+        nodes = {name: await resolve(ref, f"variables.{name}") for name, ref in node_map.variables.items()}
+        methods, objects = {}, {}
+        for name in ("configure", "step", "stop"):
+            if name in node_map.methods:
+                methods[name] = await resolve(node_map.methods[name], f"methods.{name}")
+                owner = nm.method_object(node_map, name)
+                objects[name] = await resolve(owner, "methods.object")
+        start = (await client.get_node(ua.NodeId(SERVER_START_TIME)).read_value())
+        return _Connection(client, nodes, methods, objects, start)
+
+    async def _disconnect(self, client: Any) -> None:
+        try:
+            await asyncio.wait_for(client.disconnect(), 1.0)
+        except BaseException:
+            try:
+                client.disconnect_socket()
+            except Exception:
+                pass
+
+    def _open(self, budget: float, t: float) -> None:
+        """Connect within budget seconds (retrying a refused or silent server); a server
+        that answers and refuses (security, user, node map) fails at once."""
+        from asyncua import ua
+
+        if self.loop is None:
+            self.loop = OpcUaLoop()
+        start = self.clock()
+        last_error: BaseException | None = None
+        while True:
+            remaining = budget - (self.clock() - start)
+            if remaining <= 0:
+                break
+            try:
+                connection = self.loop.run(self._connect(), remaining)
+            except RigError:
+                raise
+            except ua.UaStatusCodeError as error:
+                raise RigFault(self._refusal(error)) from None
+            except ua.UaError as error:
+                raise RigFault(f"{self.name}: the server refused the connection ({_describe(error)})") from None
+            except (OSError, TimeoutError, asyncio.TimeoutError, ConnectionError) as error:
+                last_error = error
+                time.sleep(min(0.05, max(0.0, budget - (self.clock() - start))))
+                continue
+            if self.server_start_time is not None and connection.start_time != self.server_start_time:
+                self.connection = connection
+                raise RigFault(f"{self.name} restarted at t = {t:.6g} s: its server start time changed from "
+                               f"{self.server_start_time} to {connection.start_time}, so the state of the run is "
+                               f"gone (last sequence number seen {self.state.sequence if self.state else 0}); the "
+                               f"run stops")
+            self.server_start_time = connection.start_time
+            self.connection = connection
+            return
+        raise RigSilent(f"{self.name} unreachable for {budget:.3g} s (dead_timeout {self.dead_timeout:g} s) at "
+                        f"t = {t:.6g} s ({_describe(last_error) if last_error else 'no attempt'})")
+
+    def _refusal(self, error: BaseException) -> str:
+        code = type(error).__name__
+        why = {"BadUserAccessDenied": "the rig refused the session: wrong user name or password, an anonymous "
+                                      "session where it requires a user, or an unsecured one where it requires "
+                                      "security (see the rig's log)",
+               "BadIdentityTokenRejected": "the rig refused the identity (user name / anonymous) we offered",
+               "BadIdentityTokenInvalid": "the rig could not read our identity token",
+               "BadCertificateUntrusted": "the rig does not trust our client certificate: put certificates/"
+                                          f"{CLIENT_CERT} into its trust list",
+               "BadSecurityChecksFailed": "security checks failed: the server certificate is not the one in "
+                                          f"certificates/{SERVER_CERT}, or the rig refused ours",
+               }.get(code, f"the rig refused the connection ({_describe(error)})")
+        return f"{self.name}: {why} [{code}]"
+
+    def _reconnect(self, since: float, t: float) -> None:
+        """The connection broke: drop it and open a new one within what is left of dead_timeout."""
+        self._drop_connection()
+        self.reconnections += 1
+        self._open(self.dead_timeout - (self.clock() - since), t)
+        if self.mode == "free":
+            self.loop.run(self._subscribe(), self.dead_timeout)
+
+    def _drop_connection(self) -> None:
+        connection, self.connection = self.connection, None
+        if connection is not None and self.loop is not None:
+            try:
+                self.loop.run(self._disconnect(connection.client), 1.5)
+            except BaseException:
+                pass
+
+    # -- calling the rig --------------------------------------------------------------------------
+    async def _call(self, method: str, arguments: list[Any]) -> list[Any]:
+        from asyncua import ua
+
+        c = self.connection
+        request = ua.CallMethodRequest(ObjectId=c.objects[method], MethodId=c.methods[method],
+                                       InputArguments=arguments)
+        result = (await c.client.uaclient.call([request]))[0]
+        result.StatusCode.check()
+        return [v.Value if isinstance(v, ua.Variant) else v for v in result.OutputArguments]
+
+    def _state_from_array(self, values: Any, round_trip: float) -> RigState:
+        a = [float(v) for v in values]
+        if len(a) < len(nm.STATE_FIELDS):
+            self.counters.rejected += 1
+            raise RigFault(f"{self.name}: the rig returned {len(a)} state values, {len(nm.STATE_FIELDS)} expected "
+                           f"({', '.join(nm.STATE_FIELDS)})")
+        return RigState(a[nm.S_Y], a[nm.S_Y_DOT], a[nm.S_D1], a[nm.S_D2], a[nm.S_U_APPLIED], a[nm.S_TIME],
+                        int(a[nm.S_STEP]), int(a[nm.S_COMMAND]), int(a[nm.S_STATUS]), round_trip)
+
+    def _accept(self, state: RigState, now: float) -> RigState:
+        self.state = state
+        self.last_state_time = now
+        self.counters.accepted += 1
+        self.counters.received += 1
+        return state
+
+    async def _read_state(self) -> tuple[float, ...]:
+        """The mapped variables read once (a rig without the configure method)."""
+        from asyncua import ua
+
+        c = self.connection
+        names = [n for n in ("y", "y_dot", "d1", "d2", "time", "step", "status") if n in c.nodes]
+        values = await c.client.uaclient.read_attributes([c.nodes[n] for n in names], ua.AttributeIds.Value)
+        got = {n: float(v.Value.Value) for n, v in zip(names, values) if v.Value is not None and v.Value.Value is not None}
+        return (got.get("step", 0.0), got.get("time", 0.0), got.get("y", 0.0), got.get("y_dot", 0.0),
+                got.get("d1", 0.0), got.get("d2", 0.0), 0.0, 0.0, got.get("status", 0.0), 0.0)
+
+    def configure(self, values: dict, start_time: float) -> RigState:
+        """Connect and configure (the rig resets to the parameters and arms). The initial state."""
+        from asyncua import ua
+
+        start = self.clock()
+        self._open(self.dead_timeout, start_time)
+        if self.mode == "lockstep" and "step" not in self.connection.methods:
+            raise RigFault(f"{self.name}: lockstep needs methods.step in the node map {self.node_map.source} (a rig "
+                           f"that cannot be stepped runs free: mode = free)")
+        self.command_sequence += 1
+        try:
+            if "configure" in self.connection.methods:
+                payload = p.config_payload({**values, "start_time": start_time})
+                out = self.loop.run(self._call("configure", [ua.Variant(payload, ua.VariantType.Double),
+                                                             ua.Variant(self.mode == "free", ua.VariantType.Boolean)]),
+                                    self.dead_timeout)
+                state_values, self.tick = out[0], float(out[1]) if len(out) > 1 else 0.0
+            else:
+                state_values = self.loop.run(self._read_state(), self.dead_timeout)
+        except ua.UaStatusCodeError as error:
+            if type(error).__name__ == "BadConfigurationError":
+                raise RigFault(f"{self.name} refused the configuration ({type(error).__name__}: the rig runs in the "
+                               f"other mode, or a parameter is out of its range; see the rig's log)") from None
+            raise RigFault(f"{self.name}: configuration failed ({_describe(error)})") from None
+        except TimeoutError:
+            self.silent = True
+            raise RigSilent(f"{self.name} silent: no answer to the configuration for {self.dead_timeout:g} s "
+                            f"(dead_timeout)") from None
+        now = self.clock()
+        state = self._state_from_array(state_values, now - start)
+        self.tracker.observe(state.sequence)
+        self._accept(state, now)
+        self.configured = True
+        if self.mode == "free":
+            self.loop.run(self._subscribe(), self.dead_timeout)
+        return state
+
+    def step_lockstep(self, t: float, h: float, u: float) -> RigState:
+        from asyncua import ua
+
+        self.command_sequence += 1
+        sequence = self.command_sequence
+        start = self.clock()
+        retransmitted = False
+        while True:
+            arguments = [ua.Variant(sequence, ua.VariantType.UInt32), ua.Variant(t, ua.VariantType.Double),
+                         ua.Variant(h, ua.VariantType.Double), ua.Variant(u, ua.VariantType.Double)]
+            remaining = self.dead_timeout - (self.clock() - start)
+            try:
+                if remaining <= 0:
+                    raise TimeoutError
+                out = self.loop.run(self._call("step", arguments), remaining)
+                break
+            except TimeoutError:
+                raise self._silent(self.clock(), start, t, f"reply to Step {sequence}") from None
+            except ua.UaStatusCodeError as error:
+                code = type(error).__name__
+                if code == "BadInvalidState":
+                    raise RigFault(f"{self.name} refused Step {sequence} at t = {t:.6g} s: it is not configured "
+                                   f"(restarted?) [{code}]") from None
+                raise RigFault(f"{self.name} refused Step {sequence} at t = {t:.6g} s ({_describe(error)})") from None
+            except (ConnectionError, OSError, ua.UaError) as error:
+                # the connection broke: reconnect and ask again (answered from the rig's cache if it stepped)
+                self._lost_connection = _describe(error)
+                self._reconnect(start, t)
+                self.counters.retransmissions += 1
+                retransmitted = True
+        now = self.clock()
+        dwell = float(out[0][nm.S_DWELL]) if len(out[0]) > nm.S_DWELL else 0.0
+        state = self._state_from_array(out[0], now - start - dwell)
+        if state.ack != sequence:
+            self.counters.late += 1
+            raise RigFault(f"{self.name}: Step {sequence} answered for command {state.ack} at t = {t:.6g} s")
+        self.tracker.observe(state.sequence)
+        late = now - start > self.reply_timeout
+        if late:
+            self.counters.late += 1
+        self._accept(state, now)
+        self._count_step(degraded=retransmitted or late)
+        return state
+
+    # -- free-running -----------------------------------------------------------------------------
+    async def _subscribe(self) -> None:
+        from asyncua import ua
+        from asyncua.common.subscription import Subscription
+
+        link = self
+        c = self.connection
+        names = ["state"] if "state" in c.nodes else \
+            [n for n in ("y", "y_dot", "d1", "d2", "time", "step", "status") if n in c.nodes]
+        handles: dict[int, str] = {}
+        latest: dict[str, float] = {}
+
+        class RigSubscription(Subscription):
+            """Takes each publish response whole: one notification message = one state."""
+
+            async def publish_callback(self, publish_result: Any) -> None:
+                arrival, wall = link.clock(), time.time()
+                message = publish_result.NotificationMessage
+                source = None
+                for notification in message.NotificationData or ():
+                    for item in getattr(notification, "MonitoredItems", ()) or ():
+                        name = handles.get(item.ClientHandle)
+                        if name is None or item.Value is None or item.Value.Value is None:
+                            continue
+                        value = item.Value.Value.Value
+                        if item.Value.SourceTimestamp is not None:
+                            stamp = item.Value.SourceTimestamp.timestamp()
+                            source = stamp if source is None else max(source, stamp)
+                        if name == "state":
+                            latest.update(zip(nm.STATE_FIELDS, (float(v) for v in value)))
+                        else:
+                            latest[name] = float(value)
+                if source is None:
+                    return     # a keep-alive
+                link._local_sequence += 1
+                state = tuple(latest.get(f, 0.0) for f in nm.STATE_FIELDS)
+                if "step" not in latest:
+                    state = (float(link._local_sequence),) + state[1:]
+                link._inbox.append((state, arrival, wall - source))
+
+        params = ua.CreateSubscriptionParameters(RequestedPublishingInterval=self.publishing_interval * 1e3,
+                                                 RequestedLifetimeCount=10_000, RequestedMaxKeepAliveCount=0,
+                                                 MaxNotificationsPerPublish=0, PublishingEnabled=True, Priority=0)
+        subscription = RigSubscription(c.client.uaclient.session, params, handler=object())
+        await subscription.init()
+        requests = []
+        for handle, name in enumerate(names, start=1):
+            handles[handle] = name
+            requests.append(ua.MonitoredItemCreateRequest(
+                ItemToMonitor=ua.ReadValueId(NodeId=c.nodes[name], AttributeId=ua.AttributeIds.Value),
+                MonitoringMode=ua.MonitoringMode.Reporting,
+                RequestedParameters=ua.MonitoringParameters(ClientHandle=handle, SamplingInterval=0.0, QueueSize=1,
+                                                            DiscardOldest=True)))
+        for name, result in zip(names, await subscription.create_monitored_items(requests)):
+            if isinstance(result, ua.StatusCode):
+                raise RigFault(f"{self.name}: cannot subscribe to {name} ({result.name}; node map "
+                               f"{self.node_map.source})")
+        c.subscription = subscription
+        if self._u_event is None:
+            self._u_event = asyncio.Event()
+            self._writer = asyncio.ensure_future(self._write_loop())
+
+    async def _write_loop(self) -> None:
+        """Writes the newest u, one write in flight; records its round trip or its error."""
+        from asyncua import ua
+
+        while True:
+            await self._u_event.wait()
+            self._u_event.clear()
+            c = self.connection
+            if c is None:
+                continue
+            u = self._u_wanted
+            start = self.clock()
+            try:
+                value = ua.WriteValue(NodeId=c.nodes["u"], AttributeId=ua.AttributeIds.Value,
+                                      Value=ua.DataValue(ua.Variant(u, ua.VariantType.Double)))
+                results = await c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value]))
+                results[0].check()
+                self._write_round_trip = self.clock() - start
+                self.counters.sent += 1
+            except asyncio.CancelledError:
+                raise
+            except BaseException as error:
+                self._write_error = error
+
+    def _want_u(self, u: float) -> None:
+        self._u_wanted = u
+        self._u_event.set()
+
+    def step_free(self, t: float, h: float, u: float) -> RigState:
+        first = self.counters.steps == 0
+        if first:   # silence counts from the first command, not from the configuration
+            self.last_state_time = self.clock()
+        self.command_sequence += 1
+        self.loop.call_soon(self._want_u, u)
+        newest = None
+        while True:
+            if self._write_error is not None:
+                error, self._write_error = self._write_error, None
+                self._reconnect_free(error, t)
+            newest = self._take_newest(newest)
+            if newest is not None or not first:
+                break
+            # the first step waits for the rig to start running (bounded by dead_timeout)
+            if self.clock() - self.last_state_time > self.dead_timeout:
+                break
+            time.sleep(min(1e-3, self.reply_timeout))
+        now = self.clock()
+        if newest is not None:
+            values, arrival = newest
+            state = self._state_from_array(values, self._write_round_trip)
+            self._accept(state, arrival)
+            if state.flags & p.FLAG_WATCHDOG:
+                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
+                               f"{state.rig_time:.6g} s, t = {t:.6g} s; commands stopped arriving")
+            if state.flags & p.FLAG_STOPPED:
+                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, t = {t:.6g} s)")
+            self._count_step(degraded=False)
+            return state
+        age = now - self.last_state_time
+        if age > self.dead_timeout:
+            raise self._silent(now, self.last_state_time, t, "state")
+        self.counters.held_steps += 1
+        self._count_step(degraded=age > self.reply_timeout)
+        return self.state
+
+    def _take_newest(self, newest: tuple | None) -> tuple | None:
+        """Classify every state that arrived; the newest usable one (values, arrival)."""
+        while self._inbox:
+            values, arrival, transit = self._inbox.popleft()
+            self.counters.received += 1
+            verdict = self.tracker.observe(int(values[nm.S_STEP]))
+            if verdict == p.SequenceTracker.DUPLICATE:
+                self.counters.duplicated += 1
+                continue
+            if verdict == p.SequenceTracker.OLDER:
+                self.counters.reordered += 1
+                continue
+            self._min_transit = min(self._min_transit, transit)
+            if transit - self._min_transit > self.reply_timeout:
+                self.counters.late += 1
+                self._late_transit = transit - self._min_transit
+                continue
+            newest = (values, arrival)
+        return newest
+
+    def _reconnect_free(self, error: BaseException, t: float) -> None:
+        self._lost_connection = _describe(error)
+        self._reconnect(self.clock(), t)
+        self.counters.retransmissions += 1
+
+    # -- bookkeeping, as RigLink's ----------------------------------------------------------------
+    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
+        self.silent = True
+        state = self.state
+        last = (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command {state.ack} "
+                f"applied, {now - self.last_state_time:.3g} s ago)") if state is not None else "no state seen"
+        extra = []
+        if self.counters.late:
+            extra.append(f"{self.counters.late} late" + (f", transit {self._late_transit:.3g} s more than the "
+                                                         f"fastest > reply_timeout" if self._late_transit else ""))
+        detail = f" ({'; '.join(extra)})" if extra else ""
+        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
+                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {last}{detail}")
+
+    def _count_step(self, degraded: bool) -> None:
+        self.counters.steps += 1
+        if degraded:
+            self.counters.degraded_steps += 1
+
+    @property
+    def lost(self) -> int:
+        return self.tracker.lost
+
+    @property
+    def degraded_fraction(self) -> float:
+        c = self.counters
+        return c.degraded_steps / c.steps if c.steps else 0.0
+
+    def is_degraded(self, threshold: float) -> bool:
+        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+
+    def stop(self, wait: float) -> bool:
+        """Call Stop (or write u = 0 without one): the rig zeroes the torque. Waits up to
+        `wait` s for the answer; True if acknowledged. Never raises."""
+        from asyncua import ua
+
+        if self.connection is None or self.loop is None:
+            return False
+        self.stopped = True
+        try:
+            if self._writer is not None:
+                self._writer.cancel()
+            if "stop" in self.connection.methods:
+                future = self.loop.submit(self._call("stop", []))
+            else:
+                c = self.connection
+                value = ua.WriteValue(NodeId=c.nodes["u"], AttributeId=ua.AttributeIds.Value,
+                                      Value=ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
+                future = self.loop.submit(c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value])))
+            future.result(max(wait, 1e-3) if wait > 0 else STOP_FALLBACK_WAIT * 0.1)
+            return True
+        except BaseException:
+            return False
+
+    def close(self) -> None:
+        self._drop_connection()
+        if self.loop is not None:
+            self.loop.close()
+            self.loop = None
