@@ -1,9 +1,9 @@
 """Host side of the rig over OPC UA (asyncua): the link of the RigInterface when transport = "opcua".
 
 The same interface as rig_fmu.link.RigLink (configure, step_lockstep, step_free, stop,
-close, the counters), so the slave drives either. asyncua runs on an event loop in a
-thread of its own (OpcUaLoop); the FMU's thread hands it requests and waits with a
-timeout, so a silent rig never blocks a step longer than dead_timeout.
+close, the counters), so the slave drives either. asyncua runs on a private event loop
+that the FMU's thread runs while a step needs it (OpcUaLoop), each wait bounded, so a
+silent rig never blocks a step longer than dead_timeout.
 
 - lockstep: every step calls the rig's Step(sequence, t, h, u) and waits for its state. TCP
   loses nothing, so a reply is either there or the connection broke: then the link
@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import concurrent.futures
 import logging
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Coroutine
@@ -39,7 +37,7 @@ CLIENT_CERT, CLIENT_KEY, SERVER_CERT = "client_cert.pem", "client_key.pem", "ser
 DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840/fascdf/rig"
 SESSION_TIMEOUT_MS = 60_000
 SERVER_START_TIME = 2257           # ns=0;i=2257, Server/ServerStatus/StartTime
-STOP_FALLBACK_WAIT = 0.5
+STOP_SEND_WAIT = 0.05      # stop(wait=0): the Stop call leaves, its answer is not awaited
 
 # asyncua logs through `logging`; without a handler anywhere Python prints its warnings on
 # stderr. A library adds a NullHandler: the host's own logging configuration still applies.
@@ -47,39 +45,55 @@ logging.getLogger("asyncua").addHandler(logging.NullHandler())
 
 
 class OpcUaLoop:
-    """An asyncio event loop in a daemon thread; run() waits for a coroutine with a timeout."""
+    """A private asyncio event loop, run in the caller's thread only while a step needs it.
+
+    Between steps nothing runs (as with the UDP link, whose datagrams wait in the socket
+    until the next step reads them): no second thread competes for the GIL with a master
+    that spins to keep real time, and a lockstep round trip needs no thread hand-over.
+    """
+
+    #: Loop passes per poll: enough for a datagram read, its protocol callback and the
+    #: task it wakes (asyncua: the publish loop, then our subscription callback).
+    POLL_PASSES = 4
 
     def __init__(self) -> None:
         self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self._run, name="fascdf-rig-opcua", daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        asyncio.set_event_loop(self.loop)
-        self.loop.run_forever()
-
-    def submit(self, coroutine: Coroutine) -> concurrent.futures.Future:
-        return asyncio.run_coroutine_threadsafe(coroutine, self.loop)
 
     def run(self, coroutine: Coroutine, timeout: float) -> Any:
         """The coroutine's result; TimeoutError (the coroutine cancelled) after timeout s."""
-        future = self.submit(coroutine)
-        try:
-            return future.result(timeout)
-        except concurrent.futures.TimeoutError:
-            future.cancel()
-            raise TimeoutError from None
+        if asyncio_running():
+            coroutine.close()
+            raise RigFault("transport opcua cannot run inside a running asyncio event loop (the importer's): "
+                           "call the FMU from a thread without one")
+        return self.loop.run_until_complete(asyncio.wait_for(coroutine, max(timeout, 1e-6)))
 
-    def call_soon(self, callback: Callable, *args: Any) -> None:
-        self.loop.call_soon_threadsafe(callback, *args)
+    async def _passes(self, seconds: float) -> None:
+        for _ in range(self.POLL_PASSES):
+            await asyncio.sleep(0)
+        if seconds > 0:
+            await asyncio.sleep(seconds)
+
+    def poll(self, seconds: float = 0.0) -> None:
+        """Let the loop handle what has arrived (and wait up to `seconds` for more)."""
+        self.run(self._passes(seconds), seconds + 1.0)
 
     def close(self) -> None:
         if self.loop.is_closed():
             return
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(2.0)
-        if not self.thread.is_alive():
-            self.loop.close()
+        pending = [task for task in asyncio.all_tasks(self.loop) if not task.done()]
+        for task in pending:
+            task.cancel()
+        if pending and not asyncio_running():
+            self.loop.run_until_complete(asyncio.wait(pending, timeout=1.0))
+        self.loop.close()
+
+
+def asyncio_running() -> bool:
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:
+        return False
+    return True
 
 
 def _describe(error: BaseException) -> str:
@@ -143,7 +157,7 @@ class OpcUaLink:
         self.configured = self.stopped = self.silent = False
         self.tick = 0.0
         self.reconnections = 0
-        # free-running: filled on the loop thread, read here (deque operations are atomic)
+        # free-running: filled by the subscription callback, emptied by step_free
         self._inbox: collections.deque[tuple[tuple[float, ...], float, float]] = collections.deque()
         self._min_transit = float("inf")
         self._u_wanted = 0.0
@@ -270,8 +284,13 @@ class OpcUaLink:
             self.server_start_time = connection.start_time
             self.connection = connection
             return
-        raise RigSilent(f"{self.name} unreachable for {budget:.3g} s (dead_timeout {self.dead_timeout:g} s) at "
-                        f"t = {t:.6g} s ({_describe(last_error) if last_error else 'no attempt'})")
+        self.silent = True
+        lost = f"connection lost ({self._lost_connection}), then " if self._lost_connection else ""
+        last = (f"; last sequence number seen {self.state.sequence} (rig time {self.state.rig_time:.6g} s)"
+                if self.state is not None else "")
+        raise RigSilent(f"{self.name} silent: {lost}unreachable until dead_timeout {self.dead_timeout:g} s at "
+                        f"t = {t:.6g} s ({_describe(last_error) if last_error else 'no time left to reconnect'})"
+                        f"{last}")
 
     def _refusal(self, error: BaseException) -> str:
         code = type(error).__name__
@@ -510,14 +529,16 @@ class OpcUaLink:
 
     def _want_u(self, u: float) -> None:
         self._u_wanted = u
-        self._u_event.set()
+        if self._u_event is not None:
+            self._u_event.set()
 
     def step_free(self, t: float, h: float, u: float) -> RigState:
         first = self.counters.steps == 0
         if first:   # silence counts from the first command, not from the configuration
             self.last_state_time = self.clock()
         self.command_sequence += 1
-        self.loop.call_soon(self._want_u, u)
+        self._want_u(u)
+        self.loop.poll()
         newest = None
         while True:
             if self._write_error is not None:
@@ -529,7 +550,7 @@ class OpcUaLink:
             # the first step waits for the rig to start running (bounded by dead_timeout)
             if self.clock() - self.last_state_time > self.dead_timeout:
                 break
-            time.sleep(min(1e-3, self.reply_timeout))
+            self.loop.poll(min(1e-3, self.reply_timeout))
         now = self.clock()
         if newest is not None:
             values, arrival = newest
@@ -617,13 +638,14 @@ class OpcUaLink:
             if self._writer is not None:
                 self._writer.cancel()
             if "stop" in self.connection.methods:
-                future = self.loop.submit(self._call("stop", []))
+                request = self._call("stop", [])
             else:
                 c = self.connection
                 value = ua.WriteValue(NodeId=c.nodes["u"], AttributeId=ua.AttributeIds.Value,
                                       Value=ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
-                future = self.loop.submit(c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value])))
-            future.result(max(wait, 1e-3) if wait > 0 else STOP_FALLBACK_WAIT * 0.1)
+                request = c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value]))
+            # wait = 0 (after a failure): still long enough for the request to leave
+            self.loop.run(request, wait if wait > 0 else STOP_SEND_WAIT)
             return True
         except BaseException:
             return False

@@ -35,7 +35,7 @@ from fascdf.tools.build.blocks import BlockSource
 from fascdf.tools.build.pythonfmu2 import build_block
 from fascdf.sim.master import RunResult, run_system
 from fascdf.sim.results import compute_indexes, metrics_document, write_metrics
-from fascdf.tools.rig_emulator.cli import add_rig_commands
+from fascdf.tools.rig_emulator.cli import add_rig_commands, options_from_args
 from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import System, assemble, swap_problems
@@ -81,11 +81,12 @@ class Emulator:
         self._queue: queue.Queue[tuple[float, str] | None] = queue.Queue()
         self.process: subprocess.Popen | None = None
         self.port = 0
+        self.env: dict[str, str] | None = None    # the emulator's environment (None: this one's)
 
     def __enter__(self) -> "Emulator":
         self.process = subprocess.Popen(
             [sys.executable, "-m", "fascdf.tools.rig_emulator", "--port", "0", *self.args],
-            cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            cwd=PROJECT_ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=self.env)
         threading.Thread(target=self._read, daemon=True).start()
         try:
             line = self.wait_for(r"listening on 127\.0\.0\.1:(\d+)", STARTUP_TIMEOUT)
@@ -274,7 +275,8 @@ def test_rig_emulator_subcommand() -> None:
     assert args.port == 47801 and args.mode == "free" and args.drop == 0.1 and args.die_after == 5.0
     assert callable(args.func)
     defaults = top.parse_args(["rig-emulator"])
-    assert defaults.port == 47800 and defaults.mode == "lockstep" and defaults.tick == 1e-4
+    assert options_from_args(defaults).port == 47800 and defaults.mode == "lockstep" and defaults.tick == 1e-4
+    assert options_from_args(top.parse_args(["rig-emulator", "--transport", "opcua"])).port == 4840
     bad = subprocess.run([sys.executable, "-m", "fascdf.tools.rig_emulator", "--drop", "2"], cwd=PROJECT_ROOT,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--drop" in bad.stderr and "probability" in bad.stderr

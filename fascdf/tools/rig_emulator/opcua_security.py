@@ -106,7 +106,7 @@ class RigUserManager:
                 self._refuse(f"wrong user name or password (user {username!r})")
                 return None
         who = f"user {username}" if username else "anonymous"
-        self.log(f"session accepted: {who}, {o.describe()}")
+        self.log(f"session accepted: {who}, security {o.security}")
         return User(role=UserRole.User, name=username)
 
     async def validate_certificate(self, certificate: Any, application: Any) -> None:

@@ -59,6 +59,8 @@ DEFAULT_OPCUA_PORT = 4840
 UDP_ONLY = ("drop", "drop_in", "duplicate", "reorder")
 #: asyncio timers resolve to 1 ms on Linux (epoll): a shorter publish period is not kept.
 MIN_PUBLISH_PERIOD = 1e-3
+#: --restart-after: how long the port stays closed while the rig "reboots".
+RESTART_DOWNTIME = 0.2
 
 
 class _OneLine(logging.Handler):
@@ -69,7 +71,10 @@ class _OneLine(logging.Handler):
         self._log = log
 
     def emit(self, record: logging.LogRecord) -> None:
-        self._log(f"asyncua {record.levelname.lower()}: {record.getMessage().splitlines()[0][:200]}")
+        message = record.getMessage()
+        if message.startswith("sending service fault response"):
+            return     # the answer to a request we refused: the refusal has its own line already
+        self._log(f"asyncua {record.levelname.lower()}: {message.splitlines()[0][:200]}")
 
 
 class OpcUaRigEmulator:
@@ -99,6 +104,7 @@ class OpcUaRigEmulator:
         self.stats = dict(requests=0, steps=0, repeated_steps=0, refused=0, published=0, watchdog_trips=0,
                           stops=0, restarts=0)
         self.first_config_time: float | None = None
+        self._old_servers: list[asyncio.Future] = []
         self.frozen = False
         self.running = True
         self.code = 0
@@ -295,6 +301,7 @@ class OpcUaRigEmulator:
             self.tick_index = 0
             self.log(f"running free at rig time {self.plant.time:g} s")
         self.last_command_rx = now
+        self.last_applied += 1        # free-running: the commands (writes of u) received so far
         if not self.tripped:
             try:
                 self.u = float(value.Value.Value)
@@ -361,10 +368,9 @@ class OpcUaRigEmulator:
         advertise_tokens(self.server, self.security)
 
     async def _stop_server(self) -> None:
-        try:
-            await asyncio.wait_for(self.server.stop(), 5.0)
-        except (asyncio.TimeoutError, Exception):
-            pass
+        await self._stop_quietly(self.server)
+        if self._old_servers:
+            await asyncio.wait(self._old_servers, timeout=5.0)
 
     async def _clock_loop(self) -> None:
         """The free-running clock, the watchdog, the injected restart and death."""
@@ -410,12 +416,28 @@ class OpcUaRigEmulator:
         self.tick_index = i
 
     async def _restart(self) -> None:
+        """As a rig that reboots: the port closes and every connection drops at once (no
+        client may reconnect to the old server while it winds down), then a fresh server
+        with a new StartTime and nothing configured listens on the same port."""
         self.stats["restarts"] += 1
         self.log(f"restart: stopping the server and starting a fresh one on port {self.port} (fault injection)")
-        await self._stop_server()
+        old = self.server
+        listener = getattr(old.bserver, "_server", None)    # asyncio's listening socket (asyncua's attribute)
+        if listener is not None:
+            listener.close()
+        for transport in list(old.iserver.asyncio_transports):
+            transport.abort()
+        self._old_servers.append(asyncio.ensure_future(self._stop_quietly(old)))
         self._reset()
+        await asyncio.sleep(RESTART_DOWNTIME)
         await self._start()
         self.log(f"restarted: listening on {self.options.host}:{self.port}, nothing configured")
+
+    async def _stop_quietly(self, server: Any) -> None:
+        try:
+            await asyncio.wait_for(server.stop(), 10.0)
+        except (TimeoutError, Exception):  # noqa: BLE001 (the old server may fail to wind down: it is gone anyway)
+            pass
 
     async def serve_async(self) -> int:
         logging.getLogger("asyncua").setLevel(logging.ERROR)
