@@ -23,10 +23,10 @@ def is_fmi3_only(name: str) -> bool:
 
 
 def source_digest(block: BlockSource, fmi3: bool = False) -> str:
-    """SHA-256 over every bundled source file, in a fixed order."""
+    """SHA-256 over every bundled source and data file (.py, .toml: rig_fmu's node map), in a fixed order."""
     digest = hashlib.sha256()
     for folder in (block.package_dir, COMMON_PACKAGE):
-        for path in sorted(folder.rglob("*.py")):
+        for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".toml") and p.is_file()):
             if not fmi3 and is_fmi3_only(path.name):
                 continue
             digest.update(path.relative_to(PROJECT_ROOT).as_posix().encode())
