@@ -14,15 +14,13 @@ computed from an integer count (start + k * dt), never accumulated.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
-from fascdf_common.manipulator import ManipulatorParameters
-
-D2_SHAPES = ("triangle", "square", "sine", "none")
+from fascdf_common.manipulator import D2_SHAPES, ManipulatorParameters
 
 #: Default RK4 sub-step: the paper's sampling period.
 DEFAULT_MAX_SUBSTEP = 1e-4

@@ -29,8 +29,8 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fascdf.fmi.fmi2 import Fmi2Instance
-from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.fmi.fmi3 import Fmi3Instance
+from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
@@ -106,7 +106,8 @@ def test_bundled_packages(fmu3_dir: Path, name: str) -> None:
     assert f"resources/{SLAVE_MODULES[name]}.py" in names
     assert f"resources/{SLAVE_MODULES[name][:-1]}.py" in names  # the FMI 2 script it wraps, top level
     assert "resources/pythonfmu3/fmi3slave.py" in names and "resources/pythonfmu/fmi2slave.py" in names
-    assert "resources/fascdf_common/fmi3_slave.py" in names and "resources/fascdf_common/fmi_slave.py" in names
+    assert {"resources/fascdf_common/fmi3_slave.py", "resources/fascdf_common/fmi2_slave.py",
+            "resources/fascdf_common/block_glue.py"} <= set(names)
     assert f"binaries/x86_64-linux/{name}.so" in names
     assert not any("__pycache__" in n for n in names)
     assert timestamps == {(2020, 1, 1, 0, 0, 0)}
