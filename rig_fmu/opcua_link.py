@@ -22,112 +22,28 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import logging
 import time
-from pathlib import Path
-from typing import Any, Callable, Coroutine
+from collections.abc import Callable
+from typing import Any
 
 from rig_fmu import opcua_nodes as nm
 from rig_fmu import protocol as p
 from rig_fmu.link import MIN_STEPS_FOR_DEGRADED, Counters, RigError, RigFault, RigSilent, RigState
+from rig_fmu.opcua_session import (
+    SECURITY_MODES,
+    Connection,
+    OpcUaLoop,
+    SessionSettings,
+    call,
+    connect,
+    describe,
+    disconnect,
+    refusal,
+    subscribe,
+    write_u,
+)
 
-SECURITY_MODES = ("none", "sign", "sign-encrypt")
-#: The files in the `certificates` folder (rig_fmu/README.md, "Certificates").
-CLIENT_CERT, CLIENT_KEY, SERVER_CERT = "client_cert.pem", "client_key.pem", "server_cert.pem"
-DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840/fascdf/rig"
-SESSION_TIMEOUT_MS = 60_000
-SERVER_START_TIME = 2257           # ns=0;i=2257, Server/ServerStatus/StartTime
 STOP_SEND_WAIT = 0.05      # stop(wait=0): the Stop call leaves, its answer is not awaited
-
-# asyncua logs through `logging`; without a handler anywhere Python prints its warnings on
-# stderr. A library adds a NullHandler: the host's own logging configuration still applies.
-logging.getLogger("asyncua").addHandler(logging.NullHandler())
-
-
-class OpcUaLoop:
-    """A private asyncio event loop, run in the caller's thread only while a step needs it.
-
-    Between steps nothing runs (as with the UDP link, whose datagrams wait in the socket
-    until the next step reads them): no second thread competes for the GIL with a master
-    that spins to keep real time, and a lockstep round trip needs no thread hand-over.
-    """
-
-    #: Loop passes per poll: enough for a datagram read, its protocol callback and the
-    #: task it wakes (asyncua: the publish loop, then our subscription callback).
-    POLL_PASSES = 4
-
-    def __init__(self) -> None:
-        self.loop = asyncio.new_event_loop()
-
-    def run(self, coroutine: Coroutine, timeout: float) -> Any:
-        """The coroutine's result; TimeoutError (the coroutine cancelled) after timeout s."""
-        if asyncio_running():
-            coroutine.close()
-            raise RigFault("transport opcua cannot run inside a running asyncio event loop (the importer's): "
-                           "call the FMU from a thread without one")
-        return self.loop.run_until_complete(asyncio.wait_for(coroutine, max(timeout, 1e-6)))
-
-    async def _passes(self, seconds: float) -> None:
-        for _ in range(self.POLL_PASSES):
-            await asyncio.sleep(0)
-        if seconds > 0:
-            await asyncio.sleep(seconds)
-
-    def poll(self, seconds: float = 0.0) -> None:
-        """Let the loop handle what has arrived (and wait up to `seconds` for more)."""
-        self.run(self._passes(seconds), seconds + 1.0)
-
-    def close(self) -> None:
-        if self.loop.is_closed():
-            return
-        pending = [task for task in asyncio.all_tasks(self.loop) if not task.done()]
-        for task in pending:
-            task.cancel()
-        if pending and not asyncio_running():
-            self.loop.run_until_complete(asyncio.wait(pending, timeout=1.0))
-        self.loop.close()
-
-
-def asyncio_running() -> bool:
-    try:
-        asyncio.get_running_loop()
-    except RuntimeError:
-        return False
-    return True
-
-
-def _describe(error: BaseException) -> str:
-    """An asyncua/OS error as words (status code names as OPC UA gives them)."""
-    name = type(error).__name__
-    text = str(error).strip().splitlines()[0] if str(error).strip() else ""
-    if isinstance(error, ConnectionRefusedError):
-        return "connection refused: nothing listens there"
-    if isinstance(error, (TimeoutError, asyncio.TimeoutError)):
-        return "no answer (timeout)"
-    return f"{name}: {text}" if text and text != name else name
-
-
-def _certificate_uri(path: Path) -> str | None:
-    from cryptography import x509
-
-    data = path.read_bytes()
-    cert = x509.load_pem_x509_certificate(data) if b"-----BEGIN" in data else x509.load_der_x509_certificate(data)
-    try:
-        names = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
-    except x509.ExtensionNotFound:
-        return None
-    uris = names.get_values_for_type(x509.UniformResourceIdentifier)
-    return uris[0] if uris else None
-
-
-class _Connection:
-    """One asyncua session with the node map resolved (loop thread only)."""
-
-    def __init__(self, client: Any, nodes: dict[str, Any], methods: dict[str, Any], objects: dict[str, Any],
-                 start_time: Any) -> None:
-        self.client, self.nodes, self.methods, self.objects = client, nodes, methods, objects
-        self.start_time = start_time
-        self.subscription: Any = None
 
 
 class OpcUaLink:
@@ -143,13 +59,14 @@ class OpcUaLink:
         self.endpoint, self.mode = endpoint, mode
         self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
         self.node_map, self.security, self.certificates = node_map, security, certificates
-        self.username, self._password = username, password
+        self.settings = SessionSettings(self.name, endpoint, dead_timeout, node_map, security, certificates, username,
+                                        password)
         self.publishing_interval = publishing_interval
         self.clock = clock
         self.counters = Counters()
         self.tracker = p.SequenceTracker()
         self.loop: OpcUaLoop | None = None
-        self.connection: _Connection | None = None
+        self.connection: Connection | None = None
         self.server_start_time: Any = None
         self.state: RigState | None = None
         self.command_sequence = 0
@@ -178,78 +95,6 @@ class OpcUaLink:
         return self.connection is not None
 
     # -- connecting -------------------------------------------------------------------------------
-    async def _connect(self) -> _Connection:
-        from asyncua import Client, ua
-        from asyncua.crypto import security_policies
-
-        client = Client(self.endpoint, timeout=self.dead_timeout)
-        client.name = client.description = "fascdf RigInterface"
-        client.session_timeout = SESSION_TIMEOUT_MS
-        if self.security != "none":
-            folder = Path(self.certificates)
-            cert = folder / CLIENT_CERT
-            client.application_uri = _certificate_uri(cert) or "urn:fascdf:rig:interface"
-            mode = (ua.MessageSecurityMode.Sign if self.security == "sign"
-                    else ua.MessageSecurityMode.SignAndEncrypt)
-            await client.set_security(security_policies.SecurityPolicyBasic256Sha256, str(cert),
-                                      str(folder / CLIENT_KEY), server_certificate=str(folder / SERVER_CERT),
-                                      mode=mode)
-        if self.username:
-            client.set_user(self.username)
-            client.set_password(self._password or "")
-        await client.connect()
-        try:
-            return await self._resolve(client)
-        except BaseException:
-            await self._disconnect(client)
-            raise
-
-    async def _resolve(self, client: Any) -> _Connection:
-        from asyncua import ua
-
-        node_map = self.node_map
-        namespaces = await client.get_namespace_array()
-        if node_map.namespace not in namespaces:
-            raise RigFault(f"{self.name}: the server has no namespace {node_map.namespace!r} (node map "
-                           f"{node_map.source}; it has {', '.join(namespaces)})")
-        index = namespaces.index(node_map.namespace)
-
-        async def resolve(ref: nm.NodeRef, what: str) -> Any:
-            if ref.is_node_id:
-                text = ref.text
-                if text.startswith("nsu="):
-                    uri, rest = text[4:].split(";", 1)
-                    if uri not in namespaces:
-                        raise RigFault(f"{self.name}: node map {node_map.source}, {what} = {text!r}: the server has "
-                                       f"no namespace {uri!r}")
-                    text = f"ns={namespaces.index(uri)};{rest}"
-                return ua.NodeId.from_string(text)
-            try:
-                node = await client.nodes.objects.get_child(ref.path_elements(index))
-            except ua.UaStatusCodeError as error:
-                raise RigFault(f"{self.name}: node map {node_map.source}, {what} = {ref.text!r}: no such node on the "
-                               f"server ({_describe(error)}); browse it and fix the path") from None
-            return node.nodeid
-
-        nodes = {name: await resolve(ref, f"variables.{name}") for name, ref in node_map.variables.items()}
-        methods, objects = {}, {}
-        for name in ("configure", "step", "stop"):
-            if name in node_map.methods:
-                methods[name] = await resolve(node_map.methods[name], f"methods.{name}")
-                owner = nm.method_object(node_map, name)
-                objects[name] = await resolve(owner, "methods.object")
-        start = (await client.get_node(ua.NodeId(SERVER_START_TIME)).read_value())
-        return _Connection(client, nodes, methods, objects, start)
-
-    async def _disconnect(self, client: Any) -> None:
-        try:
-            await asyncio.wait_for(client.disconnect(), 1.0)
-        except BaseException:
-            try:
-                client.disconnect_socket()
-            except Exception:
-                pass
-
     def _open(self, budget: float, t: float) -> None:
         """Connect within budget seconds (retrying a refused or silent server); a server
         that answers and refuses (security, user, node map) fails at once."""
@@ -264,14 +109,14 @@ class OpcUaLink:
             if remaining <= 0:
                 break
             try:
-                connection = self.loop.run(self._connect(), remaining)
+                connection = self.loop.run(connect(self.settings), remaining)
             except RigError:
                 raise
             except ua.UaStatusCodeError as error:
-                raise RigFault(self._refusal(error)) from None
+                raise RigFault(refusal(self.name, error)) from None
             except ua.UaError as error:
-                raise RigFault(f"{self.name}: the server refused the connection ({_describe(error)})") from None
-            except (OSError, TimeoutError, asyncio.TimeoutError, ConnectionError) as error:
+                raise RigFault(f"{self.name}: the server refused the connection ({describe(error)})") from None
+            except (OSError, TimeoutError, ConnectionError) as error:
                 last_error = error
                 time.sleep(min(0.05, max(0.0, budget - (self.clock() - start))))
                 continue
@@ -289,22 +134,8 @@ class OpcUaLink:
         last = (f"; last sequence number seen {self.state.sequence} (rig time {self.state.rig_time:.6g} s)"
                 if self.state is not None else "")
         raise RigSilent(f"{self.name} silent: {lost}unreachable until dead_timeout {self.dead_timeout:g} s at "
-                        f"t = {t:.6g} s ({_describe(last_error) if last_error else 'no time left to reconnect'})"
+                        f"t = {t:.6g} s ({describe(last_error) if last_error else 'no time left to reconnect'})"
                         f"{last}")
-
-    def _refusal(self, error: BaseException) -> str:
-        code = type(error).__name__
-        why = {"BadUserAccessDenied": "the rig refused the session: wrong user name or password, an anonymous "
-                                      "session where it requires a user, or an unsecured one where it requires "
-                                      "security (see the rig's log)",
-               "BadIdentityTokenRejected": "the rig refused the identity (user name / anonymous) we offered",
-               "BadIdentityTokenInvalid": "the rig could not read our identity token",
-               "BadCertificateUntrusted": "the rig does not trust our client certificate: put certificates/"
-                                          f"{CLIENT_CERT} into its trust list",
-               "BadSecurityChecksFailed": "security checks failed: the server certificate is not the one in "
-                                          f"certificates/{SERVER_CERT}, or the rig refused ours",
-               }.get(code, f"the rig refused the connection ({_describe(error)})")
-        return f"{self.name}: {why} [{code}]"
 
     def _reconnect(self, since: float, t: float) -> None:
         """The connection broke: drop it and open a new one within what is left of dead_timeout."""
@@ -318,21 +149,11 @@ class OpcUaLink:
         connection, self.connection = self.connection, None
         if connection is not None and self.loop is not None:
             try:
-                self.loop.run(self._disconnect(connection.client), 1.5)
-            except BaseException:
+                self.loop.run(disconnect(connection.client), 1.5)
+            except (Exception, KeyboardInterrupt):  # noqa: BLE001, S110 (the connection is given up either way)
                 pass
 
     # -- calling the rig --------------------------------------------------------------------------
-    async def _call(self, method: str, arguments: list[Any]) -> list[Any]:
-        from asyncua import ua
-
-        c = self.connection
-        request = ua.CallMethodRequest(ObjectId=c.objects[method], MethodId=c.methods[method],
-                                       InputArguments=arguments)
-        result = (await c.client.uaclient.call([request]))[0]
-        result.StatusCode.check()
-        return [v.Value if isinstance(v, ua.Variant) else v for v in result.OutputArguments]
-
     def _state_from_array(self, values: Any, round_trip: float) -> RigState:
         a = [float(v) for v in values]
         if len(a) < len(nm.STATE_FIELDS):
@@ -356,7 +177,8 @@ class OpcUaLink:
         c = self.connection
         names = [n for n in ("y", "y_dot", "d1", "d2", "time", "step", "status") if n in c.nodes]
         values = await c.client.uaclient.read_attributes([c.nodes[n] for n in names], ua.AttributeIds.Value)
-        got = {n: float(v.Value.Value) for n, v in zip(names, values) if v.Value is not None and v.Value.Value is not None}
+        got = {n: float(v.Value.Value) for n, v in zip(names, values)
+               if v.Value is not None and v.Value.Value is not None}
         return (got.get("step", 0.0), got.get("time", 0.0), got.get("y", 0.0), got.get("y_dot", 0.0),
                 got.get("d1", 0.0), got.get("d2", 0.0), 0.0, 0.0, got.get("status", 0.0), 0.0)
 
@@ -373,7 +195,7 @@ class OpcUaLink:
         try:
             if "configure" in self.connection.methods:
                 payload = p.config_payload({**values, "start_time": start_time})
-                out = self.loop.run(self._call("configure", [ua.Variant(payload, ua.VariantType.Double),
+                out = self.loop.run(call(self.connection, "configure", [ua.Variant(payload, ua.VariantType.Double),
                                                              ua.Variant(self.mode == "free", ua.VariantType.Boolean)]),
                                     self.dead_timeout)
                 state_values, self.tick = out[0], float(out[1]) if len(out) > 1 else 0.0
@@ -383,7 +205,7 @@ class OpcUaLink:
             if type(error).__name__ == "BadConfigurationError":
                 raise RigFault(f"{self.name} refused the configuration ({type(error).__name__}: the rig runs in the "
                                f"other mode, or a parameter is out of its range; see the rig's log)") from None
-            raise RigFault(f"{self.name}: configuration failed ({_describe(error)})") from None
+            raise RigFault(f"{self.name}: configuration failed ({describe(error)})") from None
         except TimeoutError:
             self.silent = True
             raise RigSilent(f"{self.name} silent: no answer to the configuration for {self.dead_timeout:g} s "
@@ -411,7 +233,7 @@ class OpcUaLink:
             try:
                 if remaining <= 0:
                     raise TimeoutError
-                out = self.loop.run(self._call("step", arguments), remaining)
+                out = self.loop.run(call(self.connection, "step", arguments), remaining)
                 break
             except TimeoutError:
                 raise self._silent(self.clock(), start, t, f"reply to Step {sequence}") from None
@@ -420,10 +242,10 @@ class OpcUaLink:
                 if code == "BadInvalidState":
                     raise RigFault(f"{self.name} refused Step {sequence} at t = {t:.6g} s: it is not configured "
                                    f"(restarted?) [{code}]") from None
-                raise RigFault(f"{self.name} refused Step {sequence} at t = {t:.6g} s ({_describe(error)})") from None
+                raise RigFault(f"{self.name} refused Step {sequence} at t = {t:.6g} s ({describe(error)})") from None
             except (ConnectionError, OSError, ua.UaError) as error:
                 # the connection broke: reconnect and ask again (answered from the rig's cache if it stepped)
-                self._lost_connection = _describe(error)
+                self._lost_connection = describe(error)
                 self._reconnect(start, t)
                 self.counters.retransmissions += 1
                 retransmitted = True
@@ -443,70 +265,16 @@ class OpcUaLink:
 
     # -- free-running -----------------------------------------------------------------------------
     async def _subscribe(self) -> None:
-        from asyncua import ua
-        from asyncua.common.subscription import Subscription
-
-        link = self
-        c = self.connection
-        names = ["state"] if "state" in c.nodes else \
-            [n for n in ("y", "y_dot", "d1", "d2", "time", "step", "status") if n in c.nodes]
-        handles: dict[int, str] = {}
-        latest: dict[str, float] = {}
-
-        class RigSubscription(Subscription):
-            """Takes each publish response whole: one notification message = one state."""
-
-            async def publish_callback(self, publish_result: Any) -> None:
-                arrival, wall = link.clock(), time.time()
-                message = publish_result.NotificationMessage
-                source = None
-                for notification in message.NotificationData or ():
-                    for item in getattr(notification, "MonitoredItems", ()) or ():
-                        name = handles.get(item.ClientHandle)
-                        if name is None or item.Value is None or item.Value.Value is None:
-                            continue
-                        value = item.Value.Value.Value
-                        if item.Value.SourceTimestamp is not None:
-                            stamp = item.Value.SourceTimestamp.timestamp()
-                            source = stamp if source is None else max(source, stamp)
-                        if name == "state":
-                            latest.update(zip(nm.STATE_FIELDS, (float(v) for v in value)))
-                        else:
-                            latest[name] = float(value)
-                if source is None:
-                    return     # a keep-alive
-                link._local_sequence += 1
-                state = tuple(latest.get(f, 0.0) for f in nm.STATE_FIELDS)
-                if "step" not in latest:
-                    state = (float(link._local_sequence),) + state[1:]
-                link._inbox.append((state, arrival, wall - source))
-
-        params = ua.CreateSubscriptionParameters(RequestedPublishingInterval=self.publishing_interval * 1e3,
-                                                 RequestedLifetimeCount=10_000, RequestedMaxKeepAliveCount=0,
-                                                 MaxNotificationsPerPublish=0, PublishingEnabled=True, Priority=0)
-        subscription = RigSubscription(c.client.uaclient.session, params, handler=object())
-        await subscription.init()
-        requests = []
-        for handle, name in enumerate(names, start=1):
-            handles[handle] = name
-            requests.append(ua.MonitoredItemCreateRequest(
-                ItemToMonitor=ua.ReadValueId(NodeId=c.nodes[name], AttributeId=ua.AttributeIds.Value),
-                MonitoringMode=ua.MonitoringMode.Reporting,
-                RequestedParameters=ua.MonitoringParameters(ClientHandle=handle, SamplingInterval=0.0, QueueSize=1,
-                                                            DiscardOldest=True)))
-        for name, result in zip(names, await subscription.create_monitored_items(requests)):
-            if isinstance(result, ua.StatusCode):
-                raise RigFault(f"{self.name}: cannot subscribe to {name} ({result.name}; node map "
-                               f"{self.node_map.source})")
-        c.subscription = subscription
+        await subscribe(self.connection, self.settings, self.publishing_interval, self._deliver, self.clock)
         if self._u_event is None:
             self._u_event = asyncio.Event()
             self._writer = asyncio.ensure_future(self._write_loop())
 
+    def _deliver(self, state: tuple[float, ...], arrival: float, transit: float) -> None:
+        self._inbox.append((state, arrival, transit))
+
     async def _write_loop(self) -> None:
         """Writes the newest u, one write in flight; records its round trip or its error."""
-        from asyncua import ua
-
         while True:
             await self._u_event.wait()
             self._u_event.clear()
@@ -516,15 +284,12 @@ class OpcUaLink:
             u = self._u_wanted
             start = self.clock()
             try:
-                value = ua.WriteValue(NodeId=c.nodes["u"], AttributeId=ua.AttributeIds.Value,
-                                      Value=ua.DataValue(ua.Variant(u, ua.VariantType.Double)))
-                results = await c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value]))
-                results[0].check()
+                await write_u(c, u)
                 self._write_round_trip = self.clock() - start
                 self.counters.sent += 1
             except asyncio.CancelledError:
                 raise
-            except BaseException as error:
+            except Exception as error:  # noqa: BLE001 (any failure of the write: step_free reconnects, or stops)
                 self._write_error = error
 
     def _want_u(self, u: float) -> None:
@@ -591,7 +356,7 @@ class OpcUaLink:
         return newest
 
     def _reconnect_free(self, error: BaseException, t: float) -> None:
-        self._lost_connection = _describe(error)
+        self._lost_connection = describe(error)
         self._reconnect(self.clock(), t)
         self.counters.retransmissions += 1
 
@@ -629,25 +394,18 @@ class OpcUaLink:
     def stop(self, wait: float) -> bool:
         """Call Stop (or write u = 0 without one): the rig zeroes the torque. Waits up to
         `wait` s for the answer; True if acknowledged. Never raises."""
-        from asyncua import ua
-
         if self.connection is None or self.loop is None:
             return False
         self.stopped = True
         try:
             if self._writer is not None:
                 self._writer.cancel()
-            if "stop" in self.connection.methods:
-                request = self._call("stop", [])
-            else:
-                c = self.connection
-                value = ua.WriteValue(NodeId=c.nodes["u"], AttributeId=ua.AttributeIds.Value,
-                                      Value=ua.DataValue(ua.Variant(0.0, ua.VariantType.Double)))
-                request = c.client.uaclient.write(ua.WriteParameters(NodesToWrite=[value]))
+            c = self.connection
+            request = call(c, "stop", []) if "stop" in c.methods else write_u(c, 0.0)
             # wait = 0 (after a failure): still long enough for the request to leave
             self.loop.run(request, wait if wait > 0 else STOP_SEND_WAIT)
             return True
-        except BaseException:
+        except (Exception, KeyboardInterrupt):  # noqa: BLE001 (stop never raises: it runs on every way out)
             return False
 
     def close(self) -> None:

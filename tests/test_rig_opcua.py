@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_master import scenario_copy
+from test_rig import INDEX_KEYS, PLANT_SIGNALS, SLACK, STARTUP_TIMEOUT, Emulator
 
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes, metrics_document, write_metrics
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import assemble
 from rig_fmu import opcua_nodes as nm
-from test_master import scenario_copy
-from test_rig import INDEX_KEYS, PLANT_SIGNALS, SLACK, STARTUP_TIMEOUT, Emulator
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 PASSWORD = "correct horse battery staple 7"     # a password nothing else in a run contains
@@ -299,7 +299,8 @@ def test_free_running_over_opcua(fmu_dir: Path, tmp_path: Path) -> None:
         rig = run_system(system, realtime=1.0)
         assert rig.completed, f"{rig.error}\n{emulator.text()}"
         emulator.wait_for(r"Stop at rig time .* torque zeroed", 5.0)
-    assert last(rig, "plant.rig_time") == pytest.approx(2.0, abs=0.5)   # the rig ran on its own clock
+    # the rig ran on its own (wall) clock, from the first command to the last state it sent
+    assert 2.0 - 0.5 <= last(rig, "plant.rig_time") <= rig.wall_time + 0.1, (last(rig, "plant.rig_time"), rig.wall_time)
     assert last(rig, "plant.rig_status") == 1                           # FREE, no watchdog, not stopped
     assert np.all(np.diff(rig.signals["plant.last_sequence"]) >= 0)     # never an older state
     assert last(rig, "plant.last_sequence") > 100

@@ -41,7 +41,7 @@ def _certificate(common_name: str, uri: str, server: bool, days: int) -> tuple[b
     hosts = sorted({"localhost", socket.gethostname()})
     alt_names = [x509.UniformResourceIdentifier(uri), *(x509.DNSName(h) for h in hosts),
                  x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     public_key = key.public_key()
     certificate = (
         x509.CertificateBuilder()
@@ -114,19 +114,5 @@ def certificate_der(path: Path) -> bytes:
     from cryptography.hazmat.primitives import serialization
 
     data = path.read_bytes()
-    certificate = x509.load_pem_x509_certificate(data) if b"-----BEGIN" in data else x509.load_der_x509_certificate(data)
-    return certificate.public_bytes(serialization.Encoding.DER)
-
-
-def certificate_uri(path: Path) -> str | None:
-    """The application URI in a certificate's subjectAltName (None without one)."""
-    from cryptography import x509
-
-    data = path.read_bytes()
-    certificate = x509.load_pem_x509_certificate(data) if b"-----BEGIN" in data else x509.load_der_x509_certificate(data)
-    try:
-        names = certificate.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
-    except x509.ExtensionNotFound:
-        return None
-    uris = names.get_values_for_type(x509.UniformResourceIdentifier)
-    return uris[0] if uris else None
+    load = x509.load_pem_x509_certificate if b"-----BEGIN" in data else x509.load_der_x509_certificate
+    return load(data).public_bytes(serialization.Encoding.DER)

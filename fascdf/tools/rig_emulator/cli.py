@@ -8,8 +8,6 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
-from fascdf.tools.rig_emulator.emulator import RigEmulator
-from fascdf.tools.rig_emulator.emulator import __doc__ as EMULATOR_DOC
 from fascdf.tools.rig_emulator.certificates import (
     CLIENT_CERT,
     SERVER_CERT,
@@ -17,12 +15,14 @@ from fascdf.tools.rig_emulator.certificates import (
     TRUSTED_FOLDER,
     make_certificates,
 )
+from fascdf.tools.rig_emulator.emulator import RigEmulator
+from fascdf.tools.rig_emulator.emulator import __doc__ as EMULATOR_DOC
 from fascdf.tools.rig_emulator.opcua_security import SECURITY_MODES, SecurityOptions
 from fascdf.tools.rig_emulator.opcua_server import DEFAULT_OPCUA_PORT, OpcUaRigEmulator
 from fascdf.tools.rig_emulator.options import DEFAULT_PORT, EmulatorOptions
+from rig_fmu import protocol as p
 
 TRANSPORTS = ("udp", "opcua")
-from rig_fmu import protocol as p
 
 
 def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,7 +31,8 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
                         help="udp (the datagram protocol, default) or opcua (an OPC UA server, asyncua)")
     parser.add_argument("--host", default=d.host, help=f"address to listen on (default {d.host})")
     parser.add_argument("--port", type=int, default=None,
-                        help=f"port (default {d.port} for udp, {DEFAULT_OPCUA_PORT} for opcua; 0 = any free port, printed)")
+                        help=f"port (default {d.port} for udp, {DEFAULT_OPCUA_PORT} for opcua; 0 = any free port, "
+                             f"printed)")
     parser.add_argument("--mode", choices=p.MODES, default=d.mode, help="lockstep (default) or free")
     parser.add_argument("--tick", type=float, default=d.tick, help=f"internal tick = RK4 sub-step [s] (default {d.tick:g})")
     parser.add_argument("--publish-period", type=float, default=d.publish_period,

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import hmac
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from fascdf.errors import UserError
 from fascdf.tools.rig_emulator import certificates as c

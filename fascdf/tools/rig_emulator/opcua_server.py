@@ -33,6 +33,12 @@ import time
 from typing import Any, TextIO
 
 from fascdf.errors import UserError
+from fascdf.tools.rig_emulator.opcua_security import (
+    RigUserManager,
+    SecurityOptions,
+    advertise_tokens,
+    apply_security,
+)
 from fascdf.tools.rig_emulator.options import (
     ARMED,
     DEFAULT_CONFIG,
@@ -42,12 +48,6 @@ from fascdf.tools.rig_emulator.options import (
     RUNNING,
     EmulatorOptions,
     build_plant,
-)
-from fascdf.tools.rig_emulator.opcua_security import (
-    RigUserManager,
-    SecurityOptions,
-    advertise_tokens,
-    apply_security,
 )
 from rig_fmu import opcua_nodes as nm
 from rig_fmu import protocol as p
@@ -148,7 +148,7 @@ class OpcUaRigEmulator:
         """The variables from a state array; the array itself last, in one write."""
         from asyncua import ua
 
-        now = datetime.datetime.now(datetime.timezone.utc)
+        now = datetime.datetime.now(datetime.UTC)
 
         def value(v: Any, kind: Any) -> Any:
             return ua.DataValue(ua.Variant(v, kind), SourceTimestamp=now, ServerTimestamp=now)
