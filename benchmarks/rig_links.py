@@ -108,6 +108,7 @@ def free_running(emulator: EmulatorProcess, rate: float, seconds: float) -> dict
     link = emulator.link()
     on_time = 0
     round_trips: list[float] = []
+    calls: list[float] = []
     error = None
     done = 0
     pacer = Pacer(h)
@@ -117,8 +118,11 @@ def free_running(emulator: EmulatorProcess, rate: float, seconds: float) -> dict
         pacer = Pacer(h)
         for k in range(steps):
             pacer.wait_for(k)
+            start = time.perf_counter()
             state = link.step_free((k + 1) * h, h, 0.0)
-            if time.perf_counter() <= pacer.origin + (k + 1) * h:
+            end = time.perf_counter()
+            calls.append(end - start)
+            if end <= pacer.origin + (k + 1) * h:
                 on_time += 1
             round_trips.append(state.round_trip)
             done += 1
@@ -132,6 +136,7 @@ def free_running(emulator: EmulatorProcess, rate: float, seconds: float) -> dict
             "late_starts": pacer.late_steps, "overruns": pacer.overruns, "max_lateness_ms": pacer.max_lateness * 1e3,
             "held_fraction": c.held_steps / max(1, c.steps), "degraded_fraction": link.degraded_fraction,
             "states_lost": link.lost, "states_late": c.late, "round_trip": summary_ms(round_trips[1:] or [0.0]),
+            "step_call": summary_ms(calls or [0.0]),
             "error": error}
 
 
@@ -164,8 +169,40 @@ def versions() -> dict[str, str]:
     return out
 
 
+LINK_NAMES = {"udp": "UDP (datagrams)", "opcua": "OPC UA (asyncua)"}
+
+
+def render_markdown(document: dict[str, Any]) -> str:
+    """The table of docs/rig.md and rig_fmu/README.md, from a rig_links.json document."""
+    rates = document["settings"]["rates_hz"]
+    results = document["results"]
+    lines = [f"| link | lockstep round trip, median | p99 | lockstep steps/s, unpaced | free-running, steps on time "
+             f"at {' / '.join(f'{r:g}' for r in rates)} Hz | highest rate with 99 % on time |",
+             "|---|---|---|---|---|---|"]
+    for link in LINKS:
+        r = results[link]
+        lock = r["lockstep"]
+        on_time = " / ".join(f"{100 * r['free'][f'{rate:g}']['on_time_fraction_median']:.1f} %" for rate in rates)
+        best = r["highest_rate_99pct_on_time_hz"]
+        lines.append(f"| {LINK_NAMES[link]} | {lock['round_trip_median_ms']:.3g} ms | "
+                     f"{lock['round_trip_p99_ms']:.3g} ms | {lock['unpaced_steps_per_s']:.0f} | {on_time} | "
+                     f"{'none of these' if best is None else f'{best:g} Hz'} |")
+    before, after, v = document["load_before"], document["load_after"], document["versions"]
+    lines.append("")
+    lines.append(f"Measured {document['date']} on {document['cpu_count']} shared cores: load average "
+                 f"{before['load_average'][0]:.1f} before and {after['load_average'][0]:.1f} after; a spinning loop "
+                 f"saw {before['gaps_over_1ms_per_s']:.0f} and {after['gaps_over_1ms_per_s']:.0f} gaps > 1 ms per s "
+                 f"(longest {max(before['longest_gap_ms'], after['longest_gap_ms']):.0f} ms). Python {v['python']}, "
+                 f"asyncua {v['asyncua']}, cryptography {v['cryptography']}, commit {v['fascdf_commit']}; "
+                 f"{document['settings']['repeats']} repeats (medians), lockstep "
+                 f"{document['settings']['lockstep_steps']} steps of {document['settings']['lockstep_step_s']:g} s, "
+                 f"free-running {document['settings']['free_seconds']:g} s per rate.")
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--table", metavar="JSON", help="print the Markdown table of a results file, measure nothing")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=3000, help="lockstep steps per link and repeat")
     parser.add_argument("--lockstep-step", type=float, default=1e-4)
@@ -173,6 +210,9 @@ def main() -> int:
     parser.add_argument("--rates", default=",".join(str(r) for r in DEFAULT_RATES))
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rig_links.json"))
     args = parser.parse_args()
+    if args.table:
+        print(render_markdown(json.loads(Path(args.table).read_text())))
+        return 0
     rates = [float(r) for r in args.rates.split(",")]
     before = {"load_average": os.getloadavg(), **scheduling_noise()}
     emulators = {(link, mode): EmulatorProcess(link, mode) for link in LINKS for mode in ("lockstep", "free")}
@@ -222,22 +262,7 @@ def main() -> int:
                                           "publish period: udp 2e-4 s, opcua 1e-3 s (asyncio timer resolution)"},
                 "results": results}
     atomic_write(Path(args.out), json.dumps(document, indent=2) + "\n")
-    print(f"\nload average before {before['load_average'][0]:.2f}, after {after['load_average'][0]:.2f}; "
-          f"{before['gaps_over_1ms_per_s']:.0f} / {after['gaps_over_1ms_per_s']:.0f} scheduling gaps > 1 ms per s")
-    print("| link | lockstep round trip median [ms] | p99 [ms] | lockstep steps/s unpaced | "
-          "highest free-running rate, 99 % on time [Hz] |\n|---|---|---|---|---|")
-    for link in LINKS:
-        r = results[link]
-        print(f"| {link} | {r['lockstep']['round_trip_median_ms']:.3f} | {r['lockstep']['round_trip_p99_ms']:.3f} | "
-              f"{r['lockstep']['unpaced_steps_per_s']:.0f} | {r['highest_rate_99pct_on_time_hz']} |")
-    print("\n| link | " + " | ".join(f"{r:g} Hz" for r in rates) + " |\n|---|" + "---|" * len(rates))
-    for link in LINKS:
-        cells = []
-        for rate in rates:
-            entry = results[link]["free"][f"{rate:g}"]
-            cells.append(f"{entry['on_time_fraction_median']:.1%}" + (f" ({entry['failures']} failed)"
-                                                                      if entry["failures"] else ""))
-        print(f"| {link} | " + " | ".join(cells) + " |")
+    print(render_markdown(document))
     print(f"\nwrote {args.out}")
     return 0
 

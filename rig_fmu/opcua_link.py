@@ -62,6 +62,7 @@ class OpcUaLink:
         self.settings = SessionSettings(self.name, endpoint, dead_timeout, node_map, security, certificates, username,
                                         password)
         self.publishing_interval = publishing_interval
+        self._interval: float | None = None     # the subscription's, set by the first free step
         self.clock = clock
         self.counters = Counters()
         self.tracker = p.SequenceTracker()
@@ -142,7 +143,7 @@ class OpcUaLink:
         self._drop_connection()
         self.reconnections += 1
         self._open(self.dead_timeout - (self.clock() - since), t)
-        if self.mode == "free":
+        if self.mode == "free" and self._interval is not None:
             self.loop.run(self._subscribe(), self.dead_timeout)
 
     def _drop_connection(self) -> None:
@@ -215,8 +216,6 @@ class OpcUaLink:
         self.tracker.observe(state.sequence)
         self._accept(state, now)
         self.configured = True
-        if self.mode == "free":
-            self.loop.run(self._subscribe(), self.dead_timeout)
         return state
 
     def step_lockstep(self, t: float, h: float, u: float) -> RigState:
@@ -265,7 +264,7 @@ class OpcUaLink:
 
     # -- free-running -----------------------------------------------------------------------------
     async def _subscribe(self) -> None:
-        await subscribe(self.connection, self.settings, self.publishing_interval, self._deliver, self.clock)
+        await subscribe(self.connection, self.settings, self._interval, self._deliver, self.clock)
         if self._u_event is None:
             self._u_event = asyncio.Event()
             self._writer = asyncio.ensure_future(self._write_loop())
@@ -301,6 +300,11 @@ class OpcUaLink:
         first = self.counters.steps == 0
         if first:   # silence counts from the first command, not from the configuration
             self.last_state_time = self.clock()
+        if self._interval is None:
+            # the host takes one state per step: publishing_interval 0 asks the rig for one per
+            # step too (a faster stream only costs decoding: ~0.3 ms per notification here)
+            self._interval = self.publishing_interval or h
+            self.loop.run(self._subscribe(), self.dead_timeout)
         self.command_sequence += 1
         self._want_u(u)
         self.loop.poll()

@@ -118,7 +118,7 @@ class RigInterface(BlockSlave):
             VariableSpec("node_map", "parameter", "", "opcua: path of the TOML node map (empty: the emulator's, "
                          "rig_fmu/opcua_nodes.toml)"),
             VariableSpec("publishing_interval", "parameter", 0.0, "opcua, free: the subscription's publishing "
-                         "interval (0: every change as it comes)", "s"),
+                         "interval (0: the communication step)", "s"),
         ]
 
     def init_state(self) -> None:

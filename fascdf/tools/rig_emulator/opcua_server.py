@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime
+import gc
 import logging
 import os
 import random
@@ -445,6 +446,10 @@ class OpcUaRigEmulator:
         logging.getLogger("asyncua").propagate = False
         build_plant(p.config_values(p.config_payload(DEFAULT_CONFIG)), self.options.tick)   # warm the import
         await self._start()
+        # asyncua's address space is some 10^5 objects: a full garbage collection of them takes
+        # tens of ms, a stall of the rig. They live as long as the server: out of the collector.
+        gc.collect()
+        gc.freeze()
         o = self.options
         extra = f", publish every {self.publish_every * o.tick:g} s" if o.mode == "free" else ""
         self.log(f"listening on {o.host}:{self.port} (opc.tcp://{o.host}:{self.port}{PATH}, {o.mode}, tick "
