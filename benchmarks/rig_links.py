@@ -13,7 +13,7 @@ FMU calls in fmi2DoStep, without FMI). The links take turns, --repeats times, so
 spell of the shared machine falls on both; the load average and a scheduling-noise probe
 (gaps > 1 ms seen by a spinning loop) are recorded before and after.
 
-    python benchmarks/rig_links.py [--repeats 3] [--steps 3000] [--seconds 2] [--out benchmarks/results/rig_links.json]
+    python benchmarks/rig_links.py [--repeats 5] [--steps 3000] [--seconds 2] [--out benchmarks/results/rig_links.json]
 """
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ from rig_fmu.opcua_nodes import load_node_map
 
 ROOT = Path(__file__).resolve().parent.parent
 LINKS = ("udp", "opcua")
-DEFAULT_RATES = (250, 500, 1000, 2000, 5000)
+DEFAULT_RATES = (100, 250, 500, 1000, 2000, 5000)
 ON_TIME_TARGET = 0.99
 
 
@@ -203,7 +203,7 @@ def render_markdown(document: dict[str, Any]) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--table", metavar="JSON", help="print the Markdown table of a results file, measure nothing")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--steps", type=int, default=3000, help="lockstep steps per link and repeat")
     parser.add_argument("--lockstep-step", type=float, default=1e-4)
     parser.add_argument("--seconds", type=float, default=2.0, help="free-running seconds per rate, link and repeat")
