@@ -153,7 +153,11 @@ async def connect(s: SessionSettings) -> Connection:
     if s.username:
         client.set_user(s.username)
         client.set_password(s.password or "")
-    await client.connect()
+    try:
+        await client.connect()
+    except BaseException:   # a refusal, or a timeout that cancelled us: no socket left behind
+        client.disconnect_socket()
+        raise
     try:
         return await _resolve(client, s)
     except BaseException:
