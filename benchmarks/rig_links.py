@@ -13,7 +13,9 @@ FMU calls in fmi2DoStep, without FMI). The links take turns, --repeats times, so
 spell of the shared machine falls on both; the load average and a scheduling-noise probe
 (gaps > 1 ms seen by a spinning loop) are recorded before and after.
 
-    python benchmarks/rig_links.py [--repeats 5] [--steps 3000] [--seconds 2] [--out benchmarks/results/rig_links.json]
+    python benchmarks/rig_links.py [--repeats 5] [--steps 3000] [--seconds 2] [--out FILE]
+    python docs/generate.py    # then: the tables of docs/rig.md and rig_fmu/README.md from the new file
+                                # (point RIG_LINKS in docs/generate.py at it)
 """
 from __future__ import annotations
 
@@ -42,6 +44,8 @@ ROOT = Path(__file__).resolve().parent.parent
 LINKS = ("udp", "opcua")
 DEFAULT_RATES = (100, 250, 500, 1000, 2000, 5000)
 ON_TIME_TARGET = 0.99
+#: a dated file per run, so the docs can cite a run that a rerun does not overwrite (docs/generate.py)
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / f"rig_links-{datetime.datetime.now(datetime.UTC):%Y-%m-%d}.json"
 
 
 class EmulatorProcess:
@@ -169,50 +173,15 @@ def versions() -> dict[str, str]:
     return out
 
 
-LINK_NAMES = {"udp": "UDP (datagrams)", "opcua": "OPC UA (asyncua)"}
-
-
-def render_markdown(document: dict[str, Any]) -> str:
-    """The table of docs/rig.md and rig_fmu/README.md, from a rig_links.json document."""
-    rates = document["settings"]["rates_hz"]
-    results = document["results"]
-    lines = [f"| link | lockstep round trip, median | p99 | lockstep steps/s, unpaced | free-running, steps on time "
-             f"at {' / '.join(f'{r:g}' for r in rates)} Hz | highest rate with 99 % on time |",
-             "|---|---|---|---|---|---|"]
-    for link in LINKS:
-        r = results[link]
-        lock = r["lockstep"]
-        on_time = " / ".join(f"{100 * r['free'][f'{rate:g}']['on_time_fraction_median']:.1f} %" for rate in rates)
-        best = r["highest_rate_99pct_on_time_hz"]
-        lines.append(f"| {LINK_NAMES[link]} | {lock['round_trip_median_ms']:.3g} ms | "
-                     f"{lock['round_trip_p99_ms']:.3g} ms | {lock['unpaced_steps_per_s']:.0f} | {on_time} | "
-                     f"{'none of these' if best is None else f'{best:g} Hz'} |")
-    before, after, v = document["load_before"], document["load_after"], document["versions"]
-    lines.append("")
-    lines.append(f"Measured {document['date']} on {document['cpu_count']} shared cores: load average "
-                 f"{before['load_average'][0]:.1f} before and {after['load_average'][0]:.1f} after; a spinning loop "
-                 f"saw {before['gaps_over_1ms_per_s']:.0f} and {after['gaps_over_1ms_per_s']:.0f} gaps > 1 ms per s "
-                 f"(longest {max(before['longest_gap_ms'], after['longest_gap_ms']):.0f} ms). Python {v['python']}, "
-                 f"asyncua {v['asyncua']}, cryptography {v['cryptography']}, commit {v['fascdf_commit']}; "
-                 f"{document['settings']['repeats']} repeats (medians), lockstep "
-                 f"{document['settings']['lockstep_steps']} steps of {document['settings']['lockstep_step_s']:g} s, "
-                 f"free-running {document['settings']['free_seconds']:g} s per rate.")
-    return "\n".join(lines)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--table", metavar="JSON", help="print the Markdown table of a results file, measure nothing")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--steps", type=int, default=3000, help="lockstep steps per link and repeat")
     parser.add_argument("--lockstep-step", type=float, default=1e-4)
     parser.add_argument("--seconds", type=float, default=2.0, help="free-running seconds per rate, link and repeat")
     parser.add_argument("--rates", default=",".join(str(r) for r in DEFAULT_RATES))
-    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "rig_links.json"))
+    parser.add_argument("--out", default=str(DEFAULT_OUT))
     args = parser.parse_args()
-    if args.table:
-        print(render_markdown(json.loads(Path(args.table).read_text())))
-        return 0
     rates = [float(r) for r in args.rates.split(",")]
     before = {"load_average": os.getloadavg(), **scheduling_noise()}
     emulators = {(link, mode): EmulatorProcess(link, mode) for link in LINKS for mode in ("lockstep", "free")}
@@ -262,7 +231,14 @@ def main() -> int:
                                           "publish period: udp 2e-4 s, opcua 1e-3 s (asyncio timer resolution)"},
                 "results": results}
     atomic_write(Path(args.out), json.dumps(document, indent=2) + "\n")
-    print(render_markdown(document))
+    print(f"load average {before['load_average'][0]:.1f} before, {after['load_average'][0]:.1f} after")
+    for link in LINKS:
+        r = results[link]
+        on_time = ", ".join(f"{rate:g} Hz {100 * r['free'][f'{rate:g}']['on_time_fraction_median']:.1f} %"
+                            for rate in rates)
+        print(f"{link}: lockstep round trip median {r['lockstep']['round_trip_median_ms']:.3g} ms, p99 "
+              f"{r['lockstep']['round_trip_p99_ms']:.3g} ms; free-running on time {on_time}; highest rate with "
+              f"99 % on time: {r['highest_rate_99pct_on_time_hz']}")
     print(f"\nwrote {args.out}")
     return 0
 

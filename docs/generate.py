@@ -121,6 +121,79 @@ def results_alpha() -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- the rig links (docs/rig.md, rig_fmu/README.md) ------------------------------------------------
+RIG_LINKS = "benchmarks/results/rig_links-2026-12-16.json"     # benchmarks/rig_links.py
+RIG_LINK_NAMES = {"udp": "UDP (datagrams)", "opcua": "OPC UA (asyncua)"}
+
+
+def rig_links_table() -> str:
+    document = load(RIG_LINKS)
+    rates, results = document["settings"]["rates_hz"], document["results"]
+    lines = [f"| link | lockstep round trip, median | p99 | lockstep steps/s, unpaced | free-running, steps on time "
+             f"at {' / '.join(f'{r:g}' for r in rates)} Hz | highest rate with 99 % on time |",
+             "|---|---|---|---|---|---|"]
+    for link, name in RIG_LINK_NAMES.items():
+        r = results[link]
+        lock, best = r["lockstep"], r["highest_rate_99pct_on_time_hz"]
+        on_time = " / ".join(f"{100 * r['free'][f'{rate:g}']['on_time_fraction_median']:.1f} %" for rate in rates)
+        lines.append(f"| {name} | {sig(lock['round_trip_median_ms'])} ms | {sig(lock['round_trip_p99_ms'], 2)} ms | "
+                     f"{lock['unpaced_steps_per_s']:.0f} | {on_time} | "
+                     f"{'none of these' if best is None else f'{best:g} Hz'} |")
+    before, after, v, s = document["load_before"], document["load_after"], document["versions"], document["settings"]
+    lines += ["", f"Measured {document['date']} ({RIG_LINKS}) on {document['cpu_count']} shared cores: load average "
+              f"{before['load_average'][0]:.1f} before and {after['load_average'][0]:.1f} after; a spinning loop saw "
+              f"{before['gaps_over_1ms_per_s']:.0f} and {after['gaps_over_1ms_per_s']:.0f} gaps > 1 ms per s "
+              f"(longest {max(before['longest_gap_ms'], after['longest_gap_ms']):.0f} ms). Python {v['python']}, "
+              f"asyncua {v['asyncua']}, cryptography {v['cryptography']}, commit {v['fascdf_commit']}; "
+              f"{s['repeats']} repeats (medians), lockstep {s['lockstep_steps']} steps of {s['lockstep_step_s']:g} s, "
+              f"free-running {s['free_seconds']:g} s per rate."]
+    return "\n".join(lines) + "\n"
+
+
+def rig_links_advice() -> str:
+    document = load(RIG_LINKS)
+    udp, opcua = document["results"]["udp"], document["results"]["opcua"]
+    loads = sorted((document["load_before"]["load_average"][0], document["load_after"]["load_average"][0]))
+
+    def on_time(result: dict, rate: float) -> str:
+        return f"{100 * result['free'][f'{rate:g}']['on_time_fraction_median']:.0f} %"
+
+    def best(result: dict) -> str:
+        rate = result["highest_rate_99pct_on_time_hz"]
+        return "no rate measured" if rate is None else f"{rate:g} Hz"
+
+    kept_fast = any(x["free"][f"{r:g}"]["on_time_fraction_median"] >= 0.99
+                    for r in document["settings"]["rates_hz"] if r >= 1000 for x in (udp, opcua))
+    ratio = opcua["lockstep"]["round_trip_median_ms"] / udp["lockstep"]["round_trip_median_ms"]
+    u_lock, o_lock = udp["lockstep"], opcua["lockstep"]
+    lines = [
+        "The paper's rig closes its loop at 1e-4 s (10 kHz) on the real-time target; the host link only",
+        f"supervises it. Measured above with load average {loads[0]:.1f} to {loads[1]:.1f} (a quieter machine "
+        "does better, a busier one worse):",
+        "",
+        "- **The fast loop stays on the rig's real-time target.** UDP's lockstep round trip is small",
+        f"  ({sig(u_lock['round_trip_median_ms'], 2)} ms median), so a deterministic lockstep co-simulation at the "
+        "paper's 1e-4 s",
+        "  works, at less than real time for the whole system; free-running, "
+        f"{'only some rates' if kept_fast else 'no rate'} from 1 kHz up kept 99 %",
+        "  of its steps on time here.",
+        "- **UDP** suits lockstep at any step size and free-running at a few hundred Hz on a busy machine",
+        f"  ({on_time(udp, 100)} on time at 100 Hz, {on_time(udp, 250)} at 250 Hz, {on_time(udp, 500)} at 500 Hz "
+        f"here; 99 % up to {best(udp)}).",
+        "  It has no security: loopback or a closed lab network.",
+        f"- **OPC UA** costs about {ratio:.0f} times UDP's lockstep round trip "
+        f"({sig(o_lock['round_trip_median_ms'], 2)} ms median, {sig(o_lock['round_trip_p99_ms'], 2)} ms p99;",
+        f"  {o_lock['unpaced_steps_per_s']:.0f} lockstep steps per second), so lockstep at 1e-3 s runs slower than "
+        "real time (still the",
+        f"  simulation's numbers); free-running it kept 99 % of its steps on time up to {best(opcua)} "
+        f"({on_time(opcua, 250)} at 250 Hz,",
+        f"  {on_time(opcua, 500)} at 500 Hz). It suits what the paper's host link does: supervision at up to "
+        f"{best(opcua)} (set points,",
+        "  monitoring, parameters) over a standard, secured link, against a rig whose own controller runs the fast "
+        "loop.",
+    ]
+    return "\n".join(lines) + "\n"
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "results-indexes": results_indexes,
     "results-compare": results_compare,
@@ -128,6 +201,8 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "results-no-d2": results_no_d2,
     "results-d1-windows": results_d1_windows,
     "results-alpha": results_alpha,
+    "rig-links-table": rig_links_table,
+    "rig-links-advice": rig_links_advice,
 }
 
 

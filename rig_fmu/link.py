@@ -392,7 +392,7 @@ class RigLink:
             deadline = start + wait
             resend = start + self.reply_timeout
             while True:
-                for datagram, now in self._read():
+                for datagram, _ in self._read():
                     if datagram.kind == p.STOP_ACK and datagram.ack == self.command_sequence:
                         return True
                     if datagram.kind == p.STATE:     # in flight when we stopped: not usable

@@ -31,14 +31,14 @@ if str(PROJECT_ROOT) not in sys.path:  # rig_fmu is not (yet) among the installe
 # the working tree's modules, imported before any FMU is loaded
 from test_master import scenario_copy  # noqa: E402
 
-from fascdf.sim.master import RunResult, run_system
-from fascdf.sim.results import compute_indexes, metrics_document, write_metrics
-from fascdf.sim.scenario import load_scenario
-from fascdf.sim.system import System, assemble, swap_problems
-from fascdf.tools.build.blocks import BlockSource
-from fascdf.tools.build.pythonfmu2 import build_block
-from fascdf.tools.rig_emulator.cli import add_rig_commands, options_from_args
-from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
+from fascdf.sim.master import RunResult, run_system  # noqa: E402
+from fascdf.sim.results import compute_indexes, metrics_document, write_metrics  # noqa: E402
+from fascdf.sim.scenario import load_scenario  # noqa: E402
+from fascdf.sim.system import System, assemble, swap_problems  # noqa: E402
+from fascdf.tools.build.blocks import BlockSource  # noqa: E402
+from fascdf.tools.build.pythonfmu2 import build_block  # noqa: E402
+from fascdf.tools.rig_emulator.cli import add_rig_commands, options_from_args  # noqa: E402
+from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG  # noqa: E402
 from rig_fmu import protocol as p  # noqa: E402
 from rig_fmu.link import RigLink  # noqa: E402
 

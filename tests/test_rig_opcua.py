@@ -309,21 +309,3 @@ def test_free_running_over_opcua(fmu_dir: Path, tmp_path: Path) -> None:
     print(f"\nOPC UA free-running 1 kHz: {rig.realtime}; held {last(rig, 'plant.held_steps'):.0f}, lost "
           f"{last(rig, 'plant.datagrams_lost'):.0f}, late {last(rig, 'plant.datagrams_late'):.0f}")
 
-
-# -- the documented figures -----------------------------------------------------------------------------
-def test_latency_tables_are_the_benchmark_results() -> None:
-    """docs/rig.md and rig_fmu/README.md show benchmarks/results/rig_links.json, as rendered."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("rig_links_benchmark", PROJECT_ROOT / "benchmarks" / "rig_links.py")
-    benchmark = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(benchmark)
-    document = json.loads((PROJECT_ROOT / "benchmarks" / "results" / "rig_links.json").read_text())
-    table = benchmark.render_markdown(document)
-    for name in ("docs/rig.md", "rig_fmu/README.md"):
-        text = (PROJECT_ROOT / name).read_text()
-        found = re.search(r"<!-- rig_links table: begin -->\n(.*?)\n<!-- rig_links table: end -->", text, re.S)
-        assert found and found.group(1).strip() == table.strip(), name
-    for link in ("udp", "opcua"):      # the JSON holds what the table says, from real runs
-        lockstep = document["results"][link]["lockstep"]
-        assert lockstep["round_trip_median_ms"] > 0 and len(lockstep["runs"]) == document["settings"]["repeats"]

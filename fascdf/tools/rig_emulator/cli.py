@@ -34,17 +34,21 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"port (default {d.port} for udp, {DEFAULT_OPCUA_PORT} for opcua; 0 = any free port, "
                              f"printed)")
     parser.add_argument("--mode", choices=p.MODES, default=d.mode, help="lockstep (default) or free")
-    parser.add_argument("--tick", type=float, default=d.tick, help=f"internal tick = RK4 sub-step [s] (default {d.tick:g})")
+    parser.add_argument("--tick", type=float, default=d.tick,
+                        help=f"internal tick = RK4 sub-step [s] (default {d.tick:g})")
     parser.add_argument("--publish-period", type=float, default=d.publish_period,
                         help=f"free: a STATE every this many s, rounded to ticks (default {d.publish_period:g})")
     parser.add_argument("--watchdog", type=float, default=d.watchdog,
                         help=f"zero the torque after this long without a command [s] (default {d.watchdog:g})")
     faults = parser.add_argument_group("fault injection (outgoing STATE datagrams; --drop-in: incoming STEP/COMMAND)")
     faults.add_argument("--drop", type=float, default=0.0, metavar="P", help="drop each datagram with probability P")
-    faults.add_argument("--drop-in", type=float, default=0.0, metavar="P", help="drop each incoming datagram with probability P")
+    faults.add_argument("--drop-in", type=float, default=0.0, metavar="P",
+                        help="drop each incoming datagram with probability P")
     faults.add_argument("--delay", type=float, default=0.0, metavar="S", help="delay datagrams by S seconds")
-    faults.add_argument("--delay-probability", type=float, default=1.0, metavar="P", help="... each with probability P (default 1)")
-    faults.add_argument("--duplicate", type=float, default=0.0, metavar="P", help="send each datagram twice with probability P")
+    faults.add_argument("--delay-probability", type=float, default=1.0, metavar="P",
+                        help="... each with probability P (default 1)")
+    faults.add_argument("--duplicate", type=float, default=0.0, metavar="P",
+                        help="send each datagram twice with probability P")
     faults.add_argument("--reorder", type=float, default=0.0, metavar="P",
                         help="hold a datagram back and send it after the next one, with probability P")
     faults.add_argument("--reorder-hold", type=float, default=d.reorder_hold, metavar="S",
@@ -53,8 +57,10 @@ def add_emulator_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stop answering (stay alive) S seconds after the first CONFIG")
     faults.add_argument("--freeze-after-datagrams", type=int, default=None, metavar="N",
                         help="stop answering after N datagrams received")
-    faults.add_argument("--die-after", type=float, default=None, metavar="S", help="exit S seconds after the first CONFIG")
-    faults.add_argument("--die-after-datagrams", type=int, default=None, metavar="N", help="exit after N datagrams received")
+    faults.add_argument("--die-after", type=float, default=None, metavar="S",
+                        help="exit S seconds after the first CONFIG")
+    faults.add_argument("--die-after-datagrams", type=int, default=None, metavar="N",
+                        help="exit after N datagrams received")
     faults.add_argument("--seed", type=int, default=0, help="random seed of the fault injection (default 0)")
     faults.add_argument("--restart-after", type=float, default=None, metavar="S",
                         help="opcua: stop the server S seconds after the first Configure and start a fresh one")
@@ -110,7 +116,8 @@ def add_rig_commands(subparsers: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fascdf.tools.rig_emulator", description=EMULATOR_DOC.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m fascdf.tools.rig_emulator",
+                                     description=EMULATOR_DOC.split("\n\n")[0])
     add_emulator_arguments(parser)
     args = parser.parse_args(argv)
     try:

@@ -197,7 +197,8 @@ class RigEmulator:
                 self.log(f"frozen: ignored {p.KIND_NAMES[datagram.kind]} from {addr[0]}:{addr[1]} "
                          f"(sequence {datagram.sequence})")
             return
-        if self.options.drop_in and datagram.kind in (p.STEP, p.COMMAND) and self.random.random() < self.options.drop_in:
+        drop_in = self.options.drop_in
+        if drop_in and datagram.kind in (p.STEP, p.COMMAND) and self.random.random() < drop_in:
             self.stats["dropped_in"] += 1
             return
         handler = {p.CONFIG: self._configure, p.STEP: self._step, p.COMMAND: self._command,
