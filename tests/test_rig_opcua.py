@@ -309,3 +309,57 @@ def test_free_running_over_opcua(fmu_dir: Path, tmp_path: Path) -> None:
     print(f"\nOPC UA free-running 1 kHz: {rig.realtime}; held {last(rig, 'plant.held_steps'):.0f}, lost "
           f"{last(rig, 'plant.datagrams_lost'):.0f}, late {last(rig, 'plant.datagrams_late'):.0f}")
 
+
+
+# -- a rig with another address space: single variables, no Configure -----------------------------------
+SINGLE_VARIABLES_MAP = """namespace = "urn:fascdf:rig"
+[variables]
+u = "ns=2;s=Rig.u"                    # NodeIds here, browse paths below: both kinds
+y = "nsu=urn:fascdf:rig;s=Rig.y"
+y_dot = "Rig/y_dot"
+d1 = "Rig/d1"
+d2 = "Rig/d2"
+time = "Rig/time"
+status = "Rig/status"
+"""
+
+
+def test_free_running_on_single_variables_without_configure(tmp_path: Path) -> None:
+    """A map without `state`, `step` or methods, as a real rig's might be: the rig is
+    configured by someone else (here asyncua's Client), the link reads the initial state,
+    subscribes to the variables, numbers the states itself and stops by writing u = 0."""
+    from asyncua import Client, ua
+
+    from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG
+    from rig_fmu import protocol as p
+    from rig_fmu.opcua_link import OpcUaLink
+
+    path = tmp_path / "single.toml"
+    path.write_text(SINGLE_VARIABLES_MAP)
+
+    async def configure(url: str) -> None:
+        async with Client(url, timeout=10) as client:
+            index = await client.get_namespace_index("urn:fascdf:rig")
+            rig = await client.nodes.objects.get_child([f"{index}:Rig"])
+            await rig.call_method(f"{index}:Configure", ua.Variant(p.config_payload(DEFAULT_CONFIG),
+                                                                   ua.VariantType.Double), True)
+
+    with opcua("--mode", "free", "--watchdog", "2") as emulator:
+        asyncio.run(configure(endpoint(emulator)))
+        link = OpcUaLink(endpoint(emulator), "free", 0.05, 2.0, nm.load_node_map(path))
+        try:
+            first = link.configure(dict(DEFAULT_CONFIG), 0.0)
+            assert (first.y, first.y_dot, first.d1) == (0.5, -0.2, -1.0)     # read from the variables
+            h, states = 5e-3, []
+            start = time.monotonic()
+            for k in range(200):                                          # 1 s at 200 Hz, paced
+                time.sleep(max(0.0, start + k * h - time.monotonic()))
+                states.append(link.step_free(k * h, h, 0.0))
+            assert link.stop(wait=1.0)
+        finally:
+            link.close()
+        emulator.wait_for(r"running free at rig time 0 s", 5.0)
+    sequences = [s.sequence for s in states]
+    assert sequences == sorted(sequences) and sequences[-1] > 20           # numbered here, never older
+    assert 0.5 < states[-1].rig_time <= time.monotonic() - start + 0.1      # the rig's own clock
+    assert states[-1].flags == p.FLAG_FREE and link.counters.held_steps < 200
