@@ -106,10 +106,11 @@ class RigInterface(BlockSlave):
                          "Fraction of degraded steps above which the run is flagged degraded (warning, output "
                          "degraded)"),
             VariableSpec("transport", "parameter", "udp", "udp (the datagram protocol: host, port) or opcua "
-                         "(an OPC UA server: endpoint, security, node_map)"),
+                         "(an OPC UA server: endpoint, security, node_map)", choices=TRANSPORTS),
             VariableSpec("endpoint", "parameter", DEFAULT_ENDPOINT, "opcua: the rig's OPC UA endpoint URL"),
             VariableSpec("security", "parameter", "none",
-                         "opcua: none, sign or sign-encrypt (Basic256Sha256; needs certificates)"),
+                         "opcua: none, sign or sign-encrypt (Basic256Sha256; needs certificates)",
+                         choices=OPCUA_SECURITY),
             VariableSpec("certificates", "parameter", "", "opcua: folder with client_cert.pem, client_key.pem and "
                          "the rig's server_cert.pem (trusted)"),
             VariableSpec("username", "parameter", "", "opcua: user name of the session (empty: anonymous)"),

@@ -248,7 +248,8 @@ def test_fmus_declare_the_papers_ranges_and_choices(fmu_dir: Path, tmp_path: Pat
         "FasController": {"r": (1.0, None, None)},
         "Manipulator": {"q": (1.0, 4.0, None), "d2_shape": (None, None, ("triangle", "square", "sine", "none"))},
         "RigInterface": {"q": (1.0, 4.0, None), "d2_shape": (None, None, ("triangle", "square", "sine", "none")),
-                         "mode": (None, None, ("lockstep", "free"))},
+                         "mode": (None, None, ("lockstep", "free")), "transport": (None, None, ("udp", "opcua")),
+                         "security": (None, None, ("none", "sign", "sign-encrypt"))},
     }
     for model, variables in expected.items():
         interface = read_interface(fmu_dir / f"{model}.fmu", "test", model)
