@@ -220,13 +220,14 @@ def test_secured_emulator_refuses_strangers_and_accepts_our_run(fmu_dir: Path, t
                               cwd=tmp_path, capture_output=True, text=True, timeout=300,
                               env={**os.environ, PASSWORD_ENV: "guess"})
         assert done.returncode != 0 and "Traceback" not in done.stderr
-        refused = json.loads((tmp_path / "refused" / "metrics.json").read_text())["run"]
+        # a failed run keeps its partial results beside the target, in refused.incomplete
+        refused = json.loads((tmp_path / "refused.incomplete" / "metrics.json").read_text())["run"]
         assert refused["completed"] is False and "refused the session" in refused["error"], refused["error"]
         assert "BadUserAccessDenied" in refused["error"] and "guess" not in refused["error"]
     run = json.loads((out / "metrics.json").read_text())["run"]
     assert run["completed"] is True and run["steps_done"] == 200
     assert run["overrides"]["plant.password_env"] == PASSWORD_ENV
-    for path in [*out.iterdir(), *(tmp_path / "refused").iterdir()]:    # the password is nowhere in the results
+    for path in [*out.iterdir(), *(tmp_path / "refused.incomplete").iterdir()]:  # the password is nowhere in them
         assert PASSWORD.encode() not in path.read_bytes(), path
     from fascdf.fmi.loader import read_interface
 
