@@ -25,6 +25,8 @@ from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variabili
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Integer, Real, ScalarVariable, String
 
+from fascdf_common.native_step import NativeStepMixin
+
 
 class ParameterError(ValueError):
     """A parameter value the block cannot run with; the message names it and the fix."""
@@ -101,7 +103,7 @@ def check_dependency_tables(specs: Mapping[str, VariableSpec], output_dependenci
             raise ValueError(f"initial_dependencies names {unknown}, which is not an initial unknown")
 
 
-class BlockSlave(Fmi2Slave):
+class BlockSlave(NativeStepMixin, Fmi2Slave):
     """Base of the fascdf FMU classes: declarative variables, true model structure."""
 
     #: output name -> input names it depends on at the same instant (step mode).

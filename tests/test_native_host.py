@@ -1,73 +1,323 @@
-"""Our Python FMUs in a native (non-Python) importer: a small C host stands for a vendor tool.
+"""Our Python FMUs in a native (non-Python) importer, with fascdf's runtime (c/pythonfmu_runtime).
 
-Without libpython3.X.so preloaded the FMU binary does not even load (its Python symbols are
-unresolved); with it preloaded the FMU runs and gives the same numbers as in fmpy. pythonfmu
-0.7.0 then aborts at process exit once numpy was imported by the FMU (interpreter
-finalisation; upstream, also with a three-line numpy FMU) - after all results are out.
-The C plant (ManipulatorC.fmu) needs no Python at all.
+tests/native/fmi2_host.c stands for a vendor tool: C only, each FMU binary loaded with
+dlopen(RTLD_NOW | RTLD_LOCAL), nothing preloaded; the environment's site-packages are named
+by FASCDF_PYTHON_SITE_PACKAGES (or PYTHONPATH, or the path recorded at build time). The
+baseline at the end is the same host with pythonfmu's stock binary
+(`fascdf build --runtime pythonfmu`), which needs LD_PRELOAD of libpython and aborts.
 """
 from __future__ import annotations
 
+import math
 import os
 import shutil
+import signal
+import site
 import subprocess
+import sys
 import sysconfig
+import textwrap
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
-import fmpy
 import pytest
 from fmpy import read_model_description
 
-from plant_fmu.manipulator import ManipulatorPlant
+from fascdf.tools.build.archive import archive_entries, zip_bytes
+from fascdf.tools.build.blocks import COMMON_PACKAGE, PROJECT_ROOT
+from fascdf.tools.build.pythonfmu2 import build_all
+from fascdf.tools.build.runtime import put_runtime
 
 HOST_SOURCE = Path(__file__).parent / "native" / "fmi2_host.c"
+FMI2_HEADERS = PROJECT_ROOT / "c" / "include" / "fmi2"
 LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
+SITE_PACKAGES = ":".join(site.getsitepackages())
+BLOCKS = ("Manipulator", "CdfObserver", "FasController")
+STEPS, STEP = 1000, 1e-3
+RUNS_IN_A_ROW = 20
+HOST_TIMEOUT = 120
+#: Inputs the host applies to every Real input: 0.1 + 0.5 sin(3 t).
+INPUT_SIGNAL = ("0.1", "0.5", "3")
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or not LIBPYTHON.is_file(),
                                 reason="needs a C compiler and a shared libpython")
 
-
-@pytest.fixture(scope="module")
-def host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    folder = tmp_path_factory.mktemp("host")
-    binary = folder / "fmi2_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", f"-I{headers}",
-                    str(HOST_SOURCE), "-o", str(binary), "-ldl"], check=True)
-    return binary
+PROBE_SOURCE = textwrap.dedent('''
+    import importlib, os, sys
+    from fascdf_common.fmi_slave import BlockSlave, VariableSpec
 
 
-def unpack(fmu: Path, folder: Path) -> tuple[Path, str, str]:
+    class RuntimeProbe(BlockSlave):
+        """Shows what the slave sees inside the runtime; raises in do_step on request."""
+
+        output_dependencies = {"y": ("u",), "blas_threads": (), "resources_first": (), "in_venv": ()}
+
+        def __init__(self, **kwargs):
+            if os.environ.get("PROBE_IMPORT"):  # a package the environment lacks
+                importlib.import_module(os.environ["PROBE_IMPORT"])
+            super().__init__([
+                VariableSpec("u", "input", 0.0, "input"),
+                VariableSpec("y", "output", 0.0, "the input, passed through"),
+                VariableSpec("blas_threads", "output", 0.0, "OPENBLAS_NUM_THREADS in the slave's environment"),
+                VariableSpec("resources_first", "output", 0.0, "1 if sys.path[0] is the FMU's resources"),
+                VariableSpec("in_venv", "output", 0.0, "1 if sys.prefix is a virtual environment"),
+                VariableSpec("fail_at_step", "parameter", -1, "raise RuntimeError in this step (-1: never)"),
+            ], **kwargs)
+            self.steps = 0
+
+        def configure(self):
+            self.values["blas_threads"] = float(os.environ.get("OPENBLAS_NUM_THREADS", "nan"))
+            self.values["resources_first"] = float(os.path.samefile(sys.path[0], self.resources))
+            self.values["in_venv"] = float(sys.prefix != sys.base_prefix)
+
+        def do_step(self, current_time, step_size):
+            if self.steps == self.values["fail_at_step"]:
+                raise RuntimeError(f"probe failure at step {self.steps}")
+            self.steps += 1
+            self.values["y"] = self.values["u"]
+            return True
+''')
+
+
+def build_probe(folder: Path, runtime: str = "fascdf") -> Path:
+    """RuntimeProbe.fmu (tests only), built like the blocks."""
+    from pythonfmu.builder import FmuBuilder
+
+    folder.mkdir(parents=True, exist_ok=True)
+    script = folder / "runtime_probe_slave.py"
+    script.write_text(PROBE_SOURCE)
+    built = Path(FmuBuilder.build_FMU(script, dest=folder / "staging", project_files=[COMMON_PACKAGE]))
+    target = folder / "RuntimeProbe.fmu"
+    target.write_bytes(zip_bytes(put_runtime(archive_entries(built), 2, runtime)))
+    sys.modules.pop("runtime_probe_slave", None)
+    return target
+
+
+@dataclass
+class Unpacked:
+    library: str
+    guid: str
+    uri: str
+    vrs: dict[str, int]
+    inputs: list[str]
+    outputs: list[str]
+
+    def group(self, copies: int = 1, outputs: list[str] | None = None, **starts: float | int | str) -> list[str]:
+        words = ["fmu", self.library, self.guid, self.uri, str(copies)]
+        for name, value in starts.items():
+            kind = "real" if isinstance(value, float) else "integer" if isinstance(value, int) else "string"
+            words += [kind, str(self.vrs[name]), str(value)]
+        for name in self.inputs:
+            words += ["input", str(self.vrs[name]), *INPUT_SIGNAL]
+        for name in self.outputs if outputs is None else outputs:
+            words += ["output", str(self.vrs[name])]
+        return words
+
+
+def unpack(fmu: Path, folder: Path) -> Unpacked:
     with zipfile.ZipFile(fmu) as archive:
         archive.extractall(folder)
     md = read_model_description(str(fmu))
-    library = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-    return library, md.guid, (folder / "resources").as_uri()
+    variables = md.modelVariables
+    return Unpacked(str(folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"), md.guid,
+                    (folder / "resources").as_uri(), {v.name: v.valueReference for v in variables},
+                    [v.name for v in variables if v.causality == "input" and v.type == "Real"],
+                    [v.name for v in variables if v.causality == "output" and v.type == "Real"])
 
 
-def run_host(host: Path, fmu: Path, folder: Path, variable: str, preload: bool) -> subprocess.CompletedProcess:
-    library, guid, resources = unpack(fmu, folder)
-    vr = next(v.valueReference for v in read_model_description(str(fmu)).modelVariables if v.name == variable)
-    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
+def host_env(preload: bool = False, **variables: str) -> dict[str, str]:
+    """This process's environment without anything that would help the FMU find Python."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
+    env["FASCDF_PYTHON_SITE_PACKAGES"] = SITE_PACKAGES
     if preload:
         env["LD_PRELOAD"] = str(LIBPYTHON)
-    return subprocess.run([str(host), str(library), guid, resources, str(vr)], capture_output=True, text=True,
-                          env=env, cwd=folder, timeout=120)
+    env.update(variables)
+    return {k: v for k, v in env.items() if v is not None}
 
 
-def test_python_fmu_needs_libpython_preloaded(host: Path, fmu_dir: Path, tmp_path: Path) -> None:
-    result = run_host(host, fmu_dir / "Manipulator.fmu", tmp_path, "y", preload=False)
-    assert result.returncode != 0
-    assert "dlopen failed" in result.stderr and "undefined symbol" in result.stderr
+def run_host(host: Path, groups: list[str], env: dict[str, str], rounds: int = 1,
+             steps: int = STEPS) -> subprocess.CompletedProcess:
+    return subprocess.run([str(host), str(rounds), str(steps), str(STEP), *groups], capture_output=True, text=True,
+                          env=env, timeout=HOST_TIMEOUT)
 
 
-def test_python_fmu_runs_in_native_host_with_preload(host: Path, fmu_dir: Path, tmp_path: Path) -> None:
-    result = run_host(host, fmu_dir / "Manipulator.fmu", tmp_path, "y", preload=True)
-    lines = [line for line in result.stdout.splitlines() if line.startswith("value(0.1) = ")]
-    assert lines, result.stdout + result.stderr
-    plant = ManipulatorPlant()
-    for k in range(100):
-        plant.advance(k * 1e-3, 1e-3, 0.0)
-    assert float(lines[0].split("=")[1]) == pytest.approx(plant.y, abs=1e-14)
-    assert "freed" in result.stdout  # terminate and free returned; a crash, if any, is at process exit
+def outputs_of(result: subprocess.CompletedProcess) -> dict[tuple[int, int, int], list[list[float]]]:
+    """(round, group, copy) -> the printed outputs of every step."""
+    rows: dict[tuple[int, int, int], list[list[float]]] = {}
+    for line in result.stdout.splitlines():
+        if line.startswith("out "):
+            fields = line.split()
+            rows.setdefault((int(fields[1]), int(fields[2]), int(fields[3])), []).append([float(x) for x in fields[5:]])
+    return rows
+
+
+def assert_clean_run(result: subprocess.CompletedProcess, freed: list[str]) -> None:
+    assert result.returncode == 0, f"exit status {result.returncode}\n{result.stdout[-2000:]}\n{result.stderr[-3000:]}"
+    lines = result.stdout.splitlines()
+    assert lines[-1] == "done" and all(f"freed {f}" in lines for f in freed), lines[-10:]
+    assert "corrupted" not in result.stderr and "status 4" not in result.stderr, result.stderr[-3000:]
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    binary = tmp_path_factory.mktemp("host") / "fmi2_host"
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", f"-I{FMI2_HEADERS}", str(HOST_SOURCE),
+                    "-o", str(binary), "-ldl", "-lm"], check=True)
+    return binary
+
+
+@pytest.fixture(scope="module")
+def unpacked(fmu_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Unpacked]:
+    root = tmp_path_factory.mktemp("native_unpacked")
+    return {name: unpack(fmu_dir / f"{name}.fmu", root / name) for name in (*BLOCKS, "RigInterface")}
+
+
+@pytest.fixture(scope="module")
+def stock(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Unpacked]:
+    """The blocks built with pythonfmu's own binary (the baseline)."""
+    out = tmp_path_factory.mktemp("stock_fmus")
+    build_all(out, runtime="pythonfmu")
+    return {name: unpack(out / f"{name}.fmu", out / f"unpacked_{name}") for name in BLOCKS}
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory: pytest.TempPathFactory) -> Unpacked:
+    folder = tmp_path_factory.mktemp("probe")
+    return unpack(build_probe(folder), folder / "unpacked")
+
+
+@pytest.fixture(scope="module")
+def rig_port():
+    """A lockstep rig emulator on a free loopback port, for every RigInterface run here."""
+    process = subprocess.Popen([sys.executable, "-m", "fascdf.tools.rig_emulator", "--port", "0"], cwd=PROJECT_ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = process.stdout.readline()
+        assert "listening on 127.0.0.1:" in line, line
+        yield int(line.split("listening on 127.0.0.1:")[1].split()[0])
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
+# -- fascdf's runtime -----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", [*BLOCKS, "RigInterface"])
+def test_block_runs_terminates_frees_and_exits_twenty_times_in_a_row(
+        host: Path, unpacked: dict[str, Unpacked], request: pytest.FixtureRequest, name: str) -> None:
+    starts = {"port": request.getfixturevalue("rig_port")} if name == "RigInterface" else {}
+    groups = unpacked[name].group(**starts)
+    env = host_env()
+    # two at a time (two cores); each run is its own process, as a tool run would be
+    with ThreadPoolExecutor(max_workers=1 if name == "RigInterface" else 2) as pool:
+        results = list(pool.map(lambda _: run_host(host, groups, env), range(RUNS_IN_A_ROW)))
+    for result in results:
+        assert_clean_run(result, ["0 0 0"])
+        rows = outputs_of(result)[(0, 0, 0)]
+        assert len(rows) == STEPS and all(math.isfinite(v) for v in rows[-1])
+    if name != "RigInterface":  # the rig's timing fields differ from run to run
+        assert all(outputs_of(r) == outputs_of(results[0]) for r in results)
+
+
+def test_three_instances_of_each_block_in_one_process(host: Path, unpacked: dict[str, Unpacked]) -> None:
+    """Nine instances of three FMUs side by side, twice: after the first round the host frees
+    everything and dlcloses the libraries, then loads them again."""
+    groups = [word for name in BLOCKS for word in unpacked[name].group(copies=3)]
+    result = run_host(host, groups, host_env(), rounds=2)
+    assert_clean_run(result, [f"{r} {g} {c}" for r in range(2) for g in range(3) for c in range(3)])
+    rows = outputs_of(result)
+    single = outputs_of(run_host(host, unpacked["Manipulator"].group(), host_env()))[(0, 0, 0)]
+    for g in range(3):
+        assert all(rows[(r, g, c)] == rows[(0, g, 0)] for r in range(2) for c in range(3))
+    assert rows[(0, 0, 0)] == single  # three copies in a process compute what one alone does
+
+
+def test_plant_outputs_equal_the_c_plant_in_the_native_host(host: Path, unpacked: dict[str, Unpacked],
+                                                             tmp_path: Path) -> None:
+    from fascdf.tools.build.compiled import build_c_plant
+
+    c_plant = unpack(build_c_plant(tmp_path), tmp_path / "c_plant")
+    names = ["y", "y_dot", "d1", "d2"]
+    groups = unpacked["Manipulator"].group(outputs=names) + c_plant.group(outputs=names)
+    result = run_host(host, groups, host_env())
+    assert_clean_run(result, ["0 0 0", "0 1 0"])
+    rows = outputs_of(result)
+    python, compiled = rows[(0, 0, 0)], rows[(0, 1, 0)]
+    assert len(python) == len(compiled) == STEPS
+    worst = max(abs(a - b) for p, c in zip(python, compiled) for a, b in zip(p, c))
+    print(f"max |Manipulator - ManipulatorC| over {STEPS} steps: {worst:.3e}")
+    assert worst <= 1e-12
+
+
+@pytest.mark.parametrize("name, parameter, value", [
+    ("CdfObserver", "alpha", 0.5), ("FasController", "r", 0.5), ("Manipulator", "a", -1.0)])
+def test_invalid_parameter_gives_fmi2error_and_the_host_carries_on(
+        host: Path, unpacked: dict[str, Unpacked], name: str, parameter: str, value: float) -> None:
+    groups = unpacked[name].group(**{parameter: value}) + ["expect-init", "3"]
+    result = run_host(host, groups, host_env())
+    assert_clean_run(result, ["0 0 0"])
+    assert "init 0 0 0 status 3" in result.stdout.splitlines()
+    errors = [line for line in result.stderr.splitlines() if " status 3 " in line]
+    assert any(f"{name}: invalid parameters: " in e and f"{parameter} " in e and f"got {value}" in e
+               for e in errors), errors
+    assert any("fmi2ExitInitializationMode: ParameterError: " in e for e in errors), errors
+
+
+def test_exception_in_do_step_gives_fmi2error_not_a_crash(host: Path, probe: Unpacked) -> None:
+    groups = probe.group(fail_at_step=4) + ["expect-step", "4", "3"]
+    result = run_host(host, groups, host_env(), steps=10)
+    assert_clean_run(result, ["0 0 0"])
+    assert "step 0 0 0 4 status 3" in result.stdout.splitlines()
+    assert len(outputs_of(result)[(0, 0, 0)]) == 4
+    assert any(" status 3 " in e and "fmi2DoStep: RuntimeError: probe failure at step 4" in e
+               for e in result.stderr.splitlines()), result.stderr
+
+
+def test_slave_sees_one_blas_thread_its_resources_first_and_the_environment(host: Path, probe: Unpacked) -> None:
+    result = run_host(host, probe.group(outputs=["y", "blas_threads", "resources_first", "in_venv"]), host_env(),
+                      steps=3)
+    assert_clean_run(result, ["0 0 0"])
+    y, blas_threads, resources_first, in_venv = outputs_of(result)[(0, 0, 0)][-1]
+    assert y == pytest.approx(0.1 + 0.5 * math.sin(3 * 2 * STEP), abs=1e-15)
+    assert (blas_threads, resources_first) == (1.0, 1.0)
+    assert in_venv == float(sys.prefix != sys.base_prefix)  # the building environment, venv or not
+    chosen = outputs_of(run_host(host, probe.group(outputs=["blas_threads"]), host_env(OPENBLAS_NUM_THREADS="2"),
+                                 steps=1))[(0, 0, 0)]
+    assert chosen == [[2.0]]  # a value the user set is kept
+
+
+@pytest.mark.parametrize("how", ["recorded site-packages", "PYTHONPATH"])
+def test_environment_from_the_recorded_path_or_pythonpath(host: Path, unpacked: dict[str, Unpacked],
+                                                          how: str) -> None:
+    env = host_env()
+    del env["FASCDF_PYTHON_SITE_PACKAGES"]
+    if how == "PYTHONPATH":
+        env.update(FASCDF_PYTHON_SITE_PACKAGES="", PYTHONPATH=SITE_PACKAGES)
+    assert_clean_run(run_host(host, unpacked["CdfObserver"].group(), env, steps=10), ["0 0 0"])
+
+
+def test_missing_package_or_libpython_is_a_clear_instantiation_error(host: Path, probe: Unpacked,
+                                                                      unpacked: dict[str, Unpacked]) -> None:
+    missing = run_host(host, probe.group(), host_env(PROBE_IMPORT="fascdf_not_installed"), steps=1)
+    assert missing.returncode == 1 and "fmi2Instantiate failed" in missing.stderr
+    assert "ModuleNotFoundError: No module named 'fascdf_not_installed'" in missing.stderr
+    assert "FASCDF_PYTHON_SITE_PACKAGES or PYTHONPATH" in missing.stderr
+    no_python = run_host(host, unpacked["CdfObserver"].group(), host_env(FASCDF_LIBPYTHON="/nonexistent/libpython.so"),
+                         steps=1)
+    assert no_python.returncode == 1 and "fmi2Instantiate failed" in no_python.stderr
+    assert "cannot load libpython" in no_python.stderr and "set FASCDF_LIBPYTHON" in no_python.stderr
+
+
+# -- baseline: the same host with pythonfmu's stock binary ----------------------------------------
+def test_baseline_stock_binary_needs_preload_aborts_at_exit_and_is_fatal(host: Path,
+                                                                         stock: dict[str, Unpacked]) -> None:
+    unloadable = run_host(host, stock["Manipulator"].group(), host_env(), steps=1)
+    assert unloadable.returncode == 1 and "undefined symbol: _Py_NoneStruct" in unloadable.stderr
+    preloaded = [run_host(host, stock["CdfObserver"].group(), host_env(preload=True)) for _ in range(3)]
+    aborted = [r for r in preloaded if r.returncode == -signal.SIGABRT]
+    print(f"stock CdfObserver with LD_PRELOAD: {len(aborted)} of {len(preloaded)} runs aborted after 'done'")
+    assert aborted and all(r.stdout.splitlines()[-1] == "done" for r in preloaded)
+    fatal = run_host(host, stock["CdfObserver"].group(alpha=0.5) + ["expect-init", "3"], host_env(preload=True))
+    assert "init 0 0 0 status 4" in fatal.stdout.splitlines() and fatal.returncode != 0

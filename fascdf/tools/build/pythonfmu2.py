@@ -14,8 +14,9 @@ import tempfile
 from pathlib import Path
 
 from fascdf.files import atomic_write
-from fascdf.tools.build.archive import normalise_archive
+from fascdf.tools.build.archive import archive_entries, zip_bytes
 from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
+from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime
 
 def is_fmi3_only(name: str) -> bool:
     """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
@@ -34,9 +35,13 @@ def source_digest(block: BlockSource, fmi3: bool = False) -> str:
     return digest.hexdigest()
 
 
-def build_block(block: BlockSource, out_dir: Path) -> Path:
-    """Build one block into out_dir/<fmu_name>.fmu and return its path."""
+def build_block(block: BlockSource, out_dir: Path, runtime: str = DEFAULT_RUNTIME) -> Path:
+    """Build one block into out_dir/<fmu_name>.fmu and return its path. runtime "fascdf" puts
+    fascdf's own runtime (c/pythonfmu_runtime) in place of pythonfmu's binary; "pythonfmu"
+    keeps the stock one."""
     from pythonfmu.builder import FmuBuilder
+
+    check_runtime(runtime)
 
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
@@ -52,8 +57,8 @@ def build_block(block: BlockSource, out_dir: Path) -> Path:
                 canHandleVariableCommunicationStepSize="true",
                 canBeInstantiatedOnlyOncePerProcess="false",
             )
-            normalise_archive(Path(built), exclude=is_fmi3_only)
-            atomic_write(target, Path(built).read_bytes())
+            entries = put_runtime(archive_entries(Path(built), exclude=is_fmi3_only), 2, runtime)
+            atomic_write(target, zip_bytes(entries))
     finally:
         if previous is None:
             os.environ.pop("FASCDF_BUILD_DIGEST", None)
@@ -63,5 +68,5 @@ def build_block(block: BlockSource, out_dir: Path) -> Path:
     return target
 
 
-def build_all(out_dir: Path) -> list[Path]:
-    return [build_block(block, out_dir) for block in BLOCKS]
+def build_all(out_dir: Path, runtime: str = DEFAULT_RUNTIME) -> list[Path]:
+    return [build_block(block, out_dir, runtime) for block in BLOCKS]

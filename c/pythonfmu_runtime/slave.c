@@ -1,0 +1,483 @@
+/* The Python slave behind an FMU instance: creating it, calling it, its log queue, and the
+ * fast step path (inputs and outputs kept in C buffers, one Python call per step). */
+#define _GNU_SOURCE
+#include "slave.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define TEXT_SIZE 4096
+
+void slave_log(Slave *slave, int status, const char *format, ...) {
+    if (!slave->log || (status == SLAVE_OK && !slave->logging_on)) return;
+    char text[TEXT_SIZE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(text, sizeof text, format, args);
+    va_end(args);
+    static const char *const categories[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                             "logStatusFatal"};
+    slave->log(slave->log_context, status, categories[status >= 0 && status <= 4 ? status : 0], text);
+}
+
+/* The pending Python exception, logged as Error for `function` (after the slave's own
+ * queued messages, which it logged before raising). GIL held. */
+void slave_report_exception(Slave *slave, const char *function) {
+    char text[TEXT_SIZE];
+    python_exception_text(text, sizeof text);
+    slave_drain_logs(slave);
+    const char *hint = strncmp(text, "ModuleNotFoundError", 19) == 0
+        ? " [is the environment that has this package on FASCDF_PYTHON_SITE_PACKAGES or PYTHONPATH?]" : "";
+    slave_log(slave, SLAVE_ERROR, "%s: %s%s", function, text, hint);
+}
+
+void slave_drain_logs(Slave *slave) {
+    if (!slave->log_queue) return;
+    Py_ssize_t n = py.PyList_Size(slave->log_queue);
+    if (n <= 0) {
+        if (n < 0) py.PyErr_Clear();
+        return;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *message = py.PyList_GetItem(slave->log_queue, i); /* borrowed */
+        PyObject *status = message ? py.PyObject_GetAttrString(message, "status") : NULL;
+        PyObject *category = message ? py.PyObject_GetAttrString(message, "category") : NULL;
+        PyObject *text = message ? py.PyObject_GetAttrString(message, "msg") : NULL;
+        PyObject *category_text = category ? py.PyObject_Str(category) : NULL;
+        PyObject *text_text = text ? py.PyObject_Str(text) : NULL;
+        long level = status ? py.PyLong_AsLong(status) : 0;
+        py.PyErr_Clear();
+        if (level < 0 || level > 4) level = SLAVE_ERROR;
+        if (slave->log && (level > SLAVE_OK || slave->logging_on)) {
+            slave->log(slave->log_context, (int)level, python_utf8(category_text), python_utf8(text_text));
+        }
+        python_release(status);
+        python_release(category);
+        python_release(text);
+        python_release(category_text);
+        python_release(text_text);
+    }
+    if (py.PyList_SetSlice(slave->log_queue, 0, n, NULL) != 0) py.PyErr_Clear();
+}
+
+PyObject *slave_call(Slave *slave, const char *function, const char *method, PyObject *args) {
+    if (!slave->slave) {
+        python_release(args);
+        slave_log(slave, SLAVE_ERROR, "%s: this instance has no Python slave (an earlier reset failed); free it",
+                  function);
+        return NULL;
+    }
+    PyObject *callable = py.PyObject_GetAttrString(slave->slave, method);
+    PyObject *result = callable ? py.PyObject_CallObject(callable, args) : NULL;
+    python_release(callable);
+    python_release(args);
+    if (!result) {
+        slave_report_exception(slave, function);
+        return NULL;
+    }
+    slave_drain_logs(slave);
+    return result;
+}
+
+/* Enter Python: 0 and the GIL taken, or -1 (logged) when no interpreter runs any more. */
+int slave_enter(Slave *slave, const char *function, PyGILStateToken *gil) {
+    if (!py.Py_IsInitialized || !py.Py_IsInitialized()) {
+        slave_log(slave, SLAVE_ERROR, "%s: the Python interpreter is not running", function);
+        return -1;
+    }
+    *gil = py.PyGILState_Ensure();
+    return 0;
+}
+
+void slave_leave(PyGILStateToken gil) { py.PyGILState_Release(gil); }
+
+int slave_call_simple(Slave *slave, const char *function, const char *method, PyObject *args) {
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    PyObject *result = slave_call(slave, function, method, args);
+    python_release(result);
+    py.PyGILState_Release(gil);
+    return result ? SLAVE_OK : SLAVE_ERROR;
+}
+
+PyObject *slave_vr_list(const uint32_t *vrs, size_t n) {
+    PyObject *list = py.PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; list && i < n; i++) py.PyList_SetItem(list, (Py_ssize_t)i, py.PyLong_FromUnsignedLong(vrs[i]));
+    return list;
+}
+
+/* The slave class: the non-abstract subclass of `base` found in the module with the longest
+ * MRO (pythonfmu's builder picks the model class by the same rule). New reference or NULL. */
+static PyObject *find_slave_class(Slave *slave, PyObject *module, PyObject *base, const char *module_name) {
+    PyObject *values = py.PyDict_Values(py.PyModule_GetDict(module));
+    if (!values) return NULL;
+    PyObject *best = NULL;
+    Py_ssize_t best_depth = -1;
+    int ambiguous = 0;
+    for (Py_ssize_t i = 0; i < py.PyList_Size(values); i++) {
+        PyObject *candidate = py.PyList_GetItem(values, i);
+        int is_slave = py.PyObject_IsSubclass(candidate, base);
+        if (is_slave != 1) { /* -1: not a class at all */
+            py.PyErr_Clear();
+            continue;
+        }
+        PyObject *abstract = py.PyObject_GetAttrString(candidate, "__abstractmethods__");
+        int is_abstract = abstract ? py.PyObject_IsTrue(abstract) == 1 : 0;
+        python_release(abstract);
+        py.PyErr_Clear();
+        if (is_abstract) continue;
+        PyObject *mro = py.PyObject_GetAttrString(candidate, "__mro__");
+        Py_ssize_t depth = mro ? py.PyTuple_Size(mro) : 0;
+        python_release(mro);
+        py.PyErr_Clear();
+        if (depth > best_depth) {
+            python_release(best);
+            py.Py_IncRef(candidate);
+            best = candidate;
+            best_depth = depth;
+            ambiguous = 0;
+        } else if (depth == best_depth && candidate != best) {
+            ambiguous = 1;
+        }
+    }
+    python_release(values);
+    if (!best || ambiguous) {
+        slave_log(slave, SLAVE_ERROR, "module %s has %s slave class (a non-abstract subclass of %s with the "
+                  "longest MRO)", module_name, best ? "more than one" : "no", "the pythonfmu slave base class");
+        python_release(best);
+        return NULL;
+    }
+    return best;
+}
+
+static int read_module_name(Slave *slave, const char *resources, char *name, size_t name_size) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
+    FILE *file = fopen(path, "r");
+    if (!file) {
+        slave_log(slave, SLAVE_ERROR, "cannot read %s: is this a pythonfmu FMU?", path);
+        return -1;
+    }
+    char *line = fgets(name, (int)name_size, file);
+    fclose(file);
+    size_t n = line ? strlen(name) : 0;
+    while (n && (name[n - 1] == '\n' || name[n - 1] == '\r' || name[n - 1] == ' ')) name[--n] = '\0';
+    if (!n) {
+        slave_log(slave, SLAVE_ERROR, "%s is empty: it must name the slave module", path);
+        return -1;
+    }
+    return 0;
+}
+
+static int instantiate(Slave *slave, const char *function) {
+    PyObject *args = py.PyTuple_New(0);
+    PyObject *object = args ? py.PyObject_Call(slave->slave_class, args, slave->kwargs) : NULL;
+    python_release(args);
+    if (!object) {
+        slave_report_exception(slave, function);
+        return -1;
+    }
+    PyObject *queue = slave_call(&(Slave){.slave = object, .log = slave->log, .log_context = slave->log_context},
+                                 function, "_get_log_queue", NULL);
+    if (!queue || py.PyList_Size(queue) < 0) {
+        py.PyErr_Clear();
+        slave_log(slave, SLAVE_ERROR, "%s: the slave's _get_log_queue() did not return a list", function);
+        python_release(queue);
+        python_release(object);
+        return -1;
+    }
+    slave->slave = object;
+    slave->log_queue = queue;
+    slave_drain_logs(slave);
+    return 0;
+}
+
+int slave_create(Slave *slave, const char *function, const char *resources, const char *instance_name,
+                 int visible, const char *base_module, const char *base_class) {
+    char module_name[256];
+    if (read_module_name(slave, resources, module_name, sizeof module_name) != 0) return -1;
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return -1;
+    int status = -1;
+    PyObject *path = py.PySys_GetObject("path"); /* borrowed */
+    PyObject *folder = py.PyUnicode_DecodeFSDefault(resources);
+    PyObject *module = NULL, *base_owner = NULL, *base = NULL;
+    if (!path || !folder) goto python_error;
+    int present = py.PySequence_Contains(path, folder);
+    if (present < 0 || (present == 0 && py.PyList_Insert(path, 0, folder) != 0)) goto python_error;
+    module = py.PyImport_ImportModule(module_name);
+    if (!module) goto python_error;
+    base_owner = py.PyImport_ImportModule(base_module);
+    base = base_owner ? py.PyObject_GetAttrString(base_owner, base_class) : NULL;
+    if (!base) goto python_error;
+    slave->slave_class = find_slave_class(slave, module, base, module_name);
+    if (!slave->slave_class) goto done;
+    slave->kwargs = py.PyDict_New();
+    PyObject *name = py.PyUnicode_FromString(instance_name);
+    PyObject *shown = py.PyBool_FromLong(visible);
+    int filled = slave->kwargs && name && shown && py.PyDict_SetItemString(slave->kwargs, "instance_name", name) == 0 &&
+                 py.PyDict_SetItemString(slave->kwargs, "resources", folder) == 0 &&
+                 py.PyDict_SetItemString(slave->kwargs, "visible", shown) == 0;
+    python_release(name);
+    python_release(shown);
+    if (!filled) goto python_error;
+    status = instantiate(slave, function);
+    goto done;
+python_error:
+    slave_report_exception(slave, function);
+done:
+    python_release(folder);
+    python_release(module);
+    python_release(base_owner);
+    python_release(base);
+    py.PyGILState_Release(gil);
+    return status;
+}
+
+static void drop_binding(Slave *slave) {
+    python_release(slave->step);
+    slave->step = NULL;
+    free(slave->input_vrs);
+    free(slave->output_vrs);
+    free(slave->inputs);
+    free(slave->outputs);
+    free(slave->slot_of_vr);
+    slave->input_vrs = slave->output_vrs = NULL;
+    slave->inputs = slave->outputs = NULL;
+    slave->slot_of_vr = NULL;
+    slave->n_inputs = slave->n_outputs = slave->slot_count = 0;
+}
+
+int slave_recreate(Slave *slave, const char *function) {
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    drop_binding(slave);
+    slave_drain_logs(slave);
+    python_release(slave->log_queue);
+    python_release(slave->slave);
+    slave->log_queue = NULL;
+    slave->slave = NULL;
+    int status = instantiate(slave, function) == 0 ? SLAVE_OK : SLAVE_ERROR;
+    py.PyGILState_Release(gil);
+    return status;
+}
+
+void slave_destroy(Slave *slave) {
+    if (py.Py_IsInitialized && py.Py_IsInitialized()) {
+        PyGILStateToken gil = py.PyGILState_Ensure();
+        drop_binding(slave);
+        slave_drain_logs(slave);
+        python_release(slave->log_queue);
+        python_release(slave->slave);
+        python_release(slave->slave_class);
+        python_release(slave->kwargs);
+        if (python_started_here()) {
+            /* No finalisation will flush what the slave printed: do it now. */
+            static const char *const streams[] = {"stdout", "stderr"};
+            for (int i = 0; i < 2; i++) {
+                PyObject *stream = py.PySys_GetObject(streams[i]);
+                PyObject *flush = stream ? py.PyObject_GetAttrString(stream, "flush") : NULL;
+                python_release(flush ? py.PyObject_CallObject(flush, NULL) : NULL);
+                python_release(flush);
+                py.PyErr_Clear();
+            }
+        }
+        py.PyGILState_Release(gil);
+    } else {
+        /* The interpreter is gone (freed after the host's Python finalised): its objects
+         * went with it; only the C memory is ours to free. */
+        slave->step = NULL;
+        drop_binding(slave);
+    }
+    slave->log_queue = slave->slave = slave->slave_class = slave->kwargs = NULL;
+}
+
+/* Read values of `n` value references through the slave's Real getter into `out`. GIL held. */
+static int get_through_slave(Slave *slave, const char *function, const char *getter, const uint32_t *vrs, size_t n,
+                             double *out) {
+    if (!n) return 0;
+    PyObject *args = py.PyTuple_New(1);
+    if (!args) return -1;
+    py.PyTuple_SetItem(args, 0, slave_vr_list(vrs, n));
+    PyObject *result = slave_call(slave, function, getter, args);
+    PyObject *values = result ? py.PySequence_Tuple(result) : NULL;
+    python_release(result);
+    int status = values && py.PyTuple_Size(values) == (Py_ssize_t)n ? 0 : -1;
+    for (size_t i = 0; status == 0 && i < n; i++) {
+        out[i] = py.PyFloat_AsDouble(py.PyTuple_GetItem(values, (Py_ssize_t)i));
+        if (py.PyErr_Occurred()) status = -1;
+    }
+    if (status != 0 && result) {
+        if (py.PyErr_Occurred()) {
+            slave_report_exception(slave, function);
+        } else {
+            slave_log(slave, SLAVE_ERROR, "%s: %s() did not return %zu numbers", function, getter, n);
+        }
+    }
+    python_release(values);
+    return status;
+}
+
+static int read_vrs(PyObject *sequence, uint32_t **vrs, size_t *n) {
+    PyObject *items = sequence ? py.PySequence_Tuple(sequence) : NULL;
+    if (!items) return -1;
+    *n = (size_t)py.PyTuple_Size(items);
+    *vrs = calloc(*n ? *n : 1, sizeof **vrs);
+    int status = *vrs ? 0 : -1;
+    for (size_t i = 0; status == 0 && i < *n; i++) {
+        unsigned long long vr = py.PyLong_AsUnsignedLongLong(py.PyTuple_GetItem(items, (Py_ssize_t)i));
+        if (py.PyErr_Occurred() || vr > 0xFFFFFFFFull) status = -1;
+        (*vrs)[i] = (uint32_t)vr;
+    }
+    python_release(items);
+    return status;
+}
+
+static int bind_locked(Slave *slave, const char *function) {
+    if (!slave->slave || py.PyObject_HasAttrString(slave->slave, "native_step_binding") != 1) return SLAVE_OK;
+    PyObject *result = slave_call(slave, function, "native_step_binding", NULL);
+    PyObject *binding = result ? py.PySequence_Tuple(result) : NULL;
+    python_release(result);
+    if (!binding) return result ? (slave_report_exception(slave, function), SLAVE_ERROR) : SLAVE_ERROR;
+    int status = SLAVE_ERROR;
+    if (py.PyTuple_Size(binding) != 3) {
+        slave_log(slave, SLAVE_ERROR, "%s: native_step_binding() must return (input vrs, output vrs, step)", function);
+        goto done;
+    }
+    if (read_vrs(py.PyTuple_GetItem(binding, 0), &slave->input_vrs, &slave->n_inputs) != 0 ||
+        read_vrs(py.PyTuple_GetItem(binding, 1), &slave->output_vrs, &slave->n_outputs) != 0) {
+        if (py.PyErr_Occurred()) slave_report_exception(slave, function);
+        else slave_log(slave, SLAVE_ERROR, "%s: native_step_binding(): value references must be ints", function);
+        goto done;
+    }
+    uint32_t largest = 0;
+    for (size_t i = 0; i < slave->n_inputs; i++) largest = slave->input_vrs[i] > largest ? slave->input_vrs[i] : largest;
+    for (size_t i = 0; i < slave->n_outputs; i++) largest = slave->output_vrs[i] > largest ? slave->output_vrs[i] : largest;
+    slave->slot_count = (size_t)largest + 1;
+    slave->slot_of_vr = calloc(slave->slot_count, sizeof *slave->slot_of_vr);
+    slave->inputs = calloc(slave->n_inputs ? slave->n_inputs : 1, sizeof *slave->inputs);
+    slave->outputs = calloc(slave->n_outputs ? slave->n_outputs : 1, sizeof *slave->outputs);
+    if (!slave->slot_of_vr || !slave->inputs || !slave->outputs) {
+        slave_log(slave, SLAVE_ERROR, "%s: out of memory", function);
+        goto done;
+    }
+    for (size_t i = 0; i < slave->n_inputs + slave->n_outputs; i++) {
+        int is_input = i < slave->n_inputs;
+        uint32_t vr = is_input ? slave->input_vrs[i] : slave->output_vrs[i - slave->n_inputs];
+        if (slave->slot_of_vr[vr]) {
+            slave_log(slave, SLAVE_ERROR, "%s: native_step_binding() names value reference %u twice", function, vr);
+            goto done;
+        }
+        slave->slot_of_vr[vr] = is_input ? (int32_t)(i + 1) : -(int32_t)(i - slave->n_inputs + 1);
+    }
+    if (get_through_slave(slave, function, slave_real_getter, slave->input_vrs, slave->n_inputs, slave->inputs) != 0 ||
+        get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs, slave->outputs) != 0)
+        goto done;
+    slave->step = py.PyTuple_GetItem(binding, 2);
+    py.Py_IncRef(slave->step);
+    status = SLAVE_OK;
+done:
+    python_release(binding);
+    if (status != SLAVE_OK) drop_binding(slave);
+    return status;
+}
+
+int slave_bind(Slave *slave, const char *function) {
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    drop_binding(slave);
+    int status = bind_locked(slave, function);
+    py.PyGILState_Release(gil);
+    return status;
+}
+
+int slave_step(Slave *slave, const char *function, double time, double step_size) {
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    int status = SLAVE_ERROR;
+    PyObject *args = py.PyTuple_New(3);
+    PyObject *inputs = py.PyTuple_New((Py_ssize_t)slave->n_inputs);
+    if (!args || !inputs) goto python_error;
+    for (size_t i = 0; i < slave->n_inputs; i++) {
+        py.PyTuple_SetItem(inputs, (Py_ssize_t)i, py.PyFloat_FromDouble(slave->inputs[i]));
+    }
+    py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(time));
+    py.PyTuple_SetItem(args, 1, py.PyFloat_FromDouble(step_size));
+    py.PyTuple_SetItem(args, 2, inputs);
+    inputs = NULL;
+    PyObject *result = py.PyObject_CallObject(slave->step, args);
+    python_release(args);
+    args = NULL;
+    if (!result) goto python_error;
+    if (result == py.none) {
+        /* refused (the slave logged why): show the host what the slave holds now */
+        python_release(result);
+        slave_drain_logs(slave);
+        get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs, slave->outputs);
+        status = SLAVE_DISCARD;
+        goto done;
+    }
+    Py_ssize_t n = py.PyTuple_Size(result); /* -1 (TypeError) if not a tuple */
+    if (n != (Py_ssize_t)slave->n_outputs) {
+        py.PyErr_Clear();
+        python_release(result);
+        slave_drain_logs(slave);
+        slave_log(slave, SLAVE_ERROR, "%s: the slave's step() returned %zd values, expected a tuple of %zu",
+                  function, n, slave->n_outputs);
+        goto done;
+    }
+    for (size_t i = 0; i < slave->n_outputs; i++) {
+        slave->outputs[i] = py.PyFloat_AsDouble(py.PyTuple_GetItem(result, (Py_ssize_t)i));
+    }
+    python_release(result);
+    if (py.PyErr_Occurred()) goto python_error;
+    if (py.PyList_Size(slave->log_queue) > 0) slave_drain_logs(slave);
+    status = SLAVE_OK;
+    goto done;
+python_error:
+    python_release(args);
+    python_release(inputs);
+    slave_report_exception(slave, function);
+done:
+    py.PyGILState_Release(gil);
+    return status;
+}
+
+int slave_reload_bound(Slave *slave, const char *function) {
+    if (!slave->step) return SLAVE_OK;
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    int status = get_through_slave(slave, function, slave_real_getter, slave->input_vrs, slave->n_inputs,
+                                   slave->inputs) == 0 &&
+                 get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs,
+                                   slave->outputs) == 0 ? SLAVE_OK : SLAVE_ERROR;
+    py.PyGILState_Release(gil);
+    return status;
+}
+
+int slave_store_inputs(Slave *slave, const char *function) {
+    if (!slave->step || !slave->n_inputs) return SLAVE_OK;
+    PyGILStateToken gil;
+    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
+    PyObject *args = py.PyTuple_New(2);
+    PyObject *values = py.PyList_New((Py_ssize_t)slave->n_inputs);
+    for (size_t i = 0; values && i < slave->n_inputs; i++) {
+        py.PyList_SetItem(values, (Py_ssize_t)i, py.PyFloat_FromDouble(slave->inputs[i]));
+    }
+    int status = SLAVE_ERROR;
+    if (args && values) {
+        py.PyTuple_SetItem(args, 0, slave_vr_list(slave->input_vrs, slave->n_inputs));
+        py.PyTuple_SetItem(args, 1, values);
+        PyObject *result = slave_call(slave, function, slave_real_setter, args);
+        status = result ? SLAVE_OK : SLAVE_ERROR;
+        python_release(result);
+    } else {
+        python_release(args);
+        python_release(values);
+        slave_report_exception(slave, function);
+    }
+    py.PyGILState_Release(gil);
+    return status;
+}
