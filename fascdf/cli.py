@@ -26,23 +26,30 @@ def _progress_bar(total: int, quiet: bool):
 
 
 def command_build(args: argparse.Namespace) -> int:
+    from fascdf.tools.build.runtime import RuntimeBuildError
+
     out = Path(args.out) if args.out else (Path("fmus") / "fmi3" if args.fmi == 3 else Path("fmus"))
-    if args.fmi == 3:
-        from fascdf.tools.build.pythonfmu3 import build_all_fmi3
+    try:
+        if args.fmi == 3:
+            from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 
-        paths = build_all_fmi3(out)
-    else:
-        from fascdf.tools.build.pythonfmu2 import build_all
+            paths = build_all_fmi3(out, runtime=args.runtime)
+        else:
+            from fascdf.tools.build.pythonfmu2 import build_all
 
-        paths = build_all(out)
-        if not args.no_c:
-            from fascdf.tools.build.compiled import build_c_plant
+            paths = build_all(out, runtime=args.runtime)
+    except RuntimeBuildError as error:
+        raise UserError("fascdf build", "--runtime fascdf", " ".join(str(error).split())[:300],
+                        "install a C compiler (cc) or point $CC at one, or pass --runtime pythonfmu to keep "
+                        "pythonfmu's own binary") from None
+    if args.fmi != 3 and not args.no_c:
+        from fascdf.tools.build.compiled import build_c_plant
 
-            try:
-                paths.append(build_c_plant(out))
-            except RuntimeError as error:
-                raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
-                                "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
+        try:
+            paths.append(build_c_plant(out))
+        except RuntimeError as error:
+            raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
+                            "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
     return 0
@@ -155,6 +162,9 @@ def parser() -> argparse.ArgumentParser:
     build.add_argument("--out", default=None, help="output folder (default fmus/, or fmus/fmi3/ with --fmi 3)")
     build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
     build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
+    build.add_argument("--runtime", choices=("fascdf", "pythonfmu"), default="fascdf",
+                       help="native library of the Python FMUs: fascdf's own (c/pythonfmu_runtime, default) or "
+                            "the one pythonfmu ships")
     build.set_defaults(func=command_build)
     for name, func, text in (("run", command_run, "run a scenario (.toml or .ssp)"),
                              ("explain", command_explain, "print the co-simulation schedule"),

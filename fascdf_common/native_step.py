@@ -16,10 +16,11 @@ in every FMU as part of fascdf_common (never imports fascdf).
 from __future__ import annotations
 
 import operator
-from typing import Any, Callable, NamedTuple, Optional
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 #: step(time, step_size, inputs) -> the outputs, or None if the slave refused the step.
-StepFunction = Callable[[float, float, tuple], Optional[tuple]]
+StepFunction = Callable[[float, float, tuple], "tuple | None"]
 
 
 class NativeStepBinding(NamedTuple):

@@ -16,7 +16,6 @@ import site
 import subprocess
 import sys
 import sysconfig
-import textwrap
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -24,11 +23,10 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
+from runtime_probe import build_probe
 
-from fascdf.tools.build.archive import archive_entries, zip_bytes
-from fascdf.tools.build.blocks import COMMON_PACKAGE, PROJECT_ROOT
+from fascdf.tools.build.blocks import PROJECT_ROOT
 from fascdf.tools.build.pythonfmu2 import build_all
-from fascdf.tools.build.runtime import put_runtime
 
 HOST_SOURCE = Path(__file__).parent / "native" / "fmi2_host.c"
 FMI2_HEADERS = PROJECT_ROOT / "c" / "include" / "fmi2"
@@ -44,57 +42,6 @@ INPUT_SIGNAL = ("0.1", "0.5", "3")
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or not LIBPYTHON.is_file(),
                                 reason="needs a C compiler and a shared libpython")
 
-PROBE_SOURCE = textwrap.dedent('''
-    import importlib, os, sys
-    from fascdf_common.fmi_slave import BlockSlave, VariableSpec
-
-
-    class RuntimeProbe(BlockSlave):
-        """Shows what the slave sees inside the runtime; raises in do_step on request."""
-
-        output_dependencies = {"y": ("u",), "blas_threads": (), "resources_first": (), "in_venv": ()}
-
-        def __init__(self, **kwargs):
-            if os.environ.get("PROBE_IMPORT"):  # a package the environment lacks
-                importlib.import_module(os.environ["PROBE_IMPORT"])
-            super().__init__([
-                VariableSpec("u", "input", 0.0, "input"),
-                VariableSpec("y", "output", 0.0, "the input, passed through"),
-                VariableSpec("blas_threads", "output", 0.0, "OPENBLAS_NUM_THREADS in the slave's environment"),
-                VariableSpec("resources_first", "output", 0.0, "1 if sys.path[0] is the FMU's resources"),
-                VariableSpec("in_venv", "output", 0.0, "1 if sys.prefix is a virtual environment"),
-                VariableSpec("fail_at_step", "parameter", -1, "raise RuntimeError in this step (-1: never)"),
-            ], **kwargs)
-            self.steps = 0
-
-        def configure(self):
-            self.values["blas_threads"] = float(os.environ.get("OPENBLAS_NUM_THREADS", "nan"))
-            self.values["resources_first"] = float(os.path.samefile(sys.path[0], self.resources))
-            self.values["in_venv"] = float(sys.prefix != sys.base_prefix)
-
-        def do_step(self, current_time, step_size):
-            if self.steps == self.values["fail_at_step"]:
-                raise RuntimeError(f"probe failure at step {self.steps}")
-            self.steps += 1
-            self.values["y"] = self.values["u"]
-            return True
-''')
-
-
-def build_probe(folder: Path, runtime: str = "fascdf") -> Path:
-    """RuntimeProbe.fmu (tests only), built like the blocks."""
-    from pythonfmu.builder import FmuBuilder
-
-    folder.mkdir(parents=True, exist_ok=True)
-    script = folder / "runtime_probe_slave.py"
-    script.write_text(PROBE_SOURCE)
-    built = Path(FmuBuilder.build_FMU(script, dest=folder / "staging", project_files=[COMMON_PACKAGE]))
-    target = folder / "RuntimeProbe.fmu"
-    target.write_bytes(zip_bytes(put_runtime(archive_entries(built), 2, runtime)))
-    sys.modules.pop("runtime_probe_slave", None)
-    return target
-
-
 @dataclass
 class Unpacked:
     library: str
@@ -104,7 +51,7 @@ class Unpacked:
     inputs: list[str]
     outputs: list[str]
 
-    def group(self, copies: int = 1, outputs: list[str] | None = None, **starts: float | int | str) -> list[str]:
+    def group(self, copies: int = 1, outputs: list[str] | None = None, **starts: float | str) -> list[str]:
         words = ["fmu", self.library, self.guid, self.uri, str(copies)]
         for name, value in starts.items():
             kind = "real" if isinstance(value, float) else "integer" if isinstance(value, int) else "string"
@@ -141,7 +88,7 @@ def host_env(preload: bool = False, **variables: str) -> dict[str, str]:
 def run_host(host: Path, groups: list[str], env: dict[str, str], rounds: int = 1,
              steps: int = STEPS) -> subprocess.CompletedProcess:
     return subprocess.run([str(host), str(rounds), str(steps), str(STEP), *groups], capture_output=True, text=True,
-                          env=env, timeout=HOST_TIMEOUT)
+                          env=env, timeout=HOST_TIMEOUT, check=False)
 
 
 def outputs_of(result: subprocess.CompletedProcess) -> dict[tuple[int, int, int], list[list[float]]]:

@@ -120,9 +120,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (slave_create(&instance->slave, "fmi2Instantiate", resources, instance->name, visible == fmi2True,
                      "pythonfmu.fmi2slave", "Fmi2Slave") != 0)
         goto fail;
-    const char *version = py.Py_GetVersion();
-    slave_log(&instance->slave, SLAVE_OK, "Python %.*s (%s), resources %s", (int)strcspn(version, " "), version,
-              python_started_here() ? "started by this FMU" : "the host's", resources);
     free(resources);
     instance->state = INSTANTIATED;
     return instance;

@@ -17,6 +17,10 @@
 
 PythonApi py;
 
+/* Lets tools tell this runtime from pythonfmu's binary by its bytes (see
+ * fascdf.tools.build.runtime.RUNTIME_MARKER). */
+__attribute__((used)) static const char runtime_marker[] = "fascdf-pythonfmu-runtime/1";
+
 static pthread_mutex_t attach_lock = PTHREAD_MUTEX_INITIALIZER;
 static int attached;
 static int started_here;

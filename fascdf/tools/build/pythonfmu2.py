@@ -18,9 +18,10 @@ from fascdf.tools.build.archive import archive_entries, zip_bytes
 from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
 from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime
 
+
 def is_fmi3_only(name: str) -> bool:
     """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
-    return name.endswith("_slave3.py") or name.endswith("fmi3_slave.py")
+    return name.endswith(("_slave3.py", "fmi3_slave.py"))
 
 
 def source_digest(block: BlockSource, fmi3: bool = False) -> str:

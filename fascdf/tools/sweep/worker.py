@@ -129,18 +129,31 @@ def _worker_address() -> str:
 
 
 _EXIT_GUARD: list[Any] = []
+_STOCK_BINARY: dict[Path, bool] = {}
+
+
+def _needs_exit_guard(paths: Iterable[Path]) -> bool:
+    """Only FMUs that carry pythonfmu's stock binary need the guard: fascdf's runtime (what
+    `fascdf build` puts in) has no exit-time destructors (c/pythonfmu_runtime/README.md)."""
+    from fascdf.tools.build.runtime import carries_stock_pythonfmu_binary
+
+    for path in paths:
+        if path not in _STOCK_BINARY:
+            _STOCK_BINARY[path] = carries_stock_pythonfmu_binary(path)
+    return any(_STOCK_BINARY[path] for path in paths)
 
 
 def _install_exit_guard() -> None:
     """End a dask worker process before the C exit handlers run.
 
-    A pythonfmu 0.7 library still loaded at exit (the first ones a process loads stay loaded,
-    and the master keeps every instance that returned fmi2Fatal) frees its interpreter state
-    twice: its static destructor runs from exit(), then its library destructor
-    (finalizePythonInterpreter) touches the freed block, which corrupts the heap ("free():
-    corrupted unsorted chunks" when the worker closes). The guard is the last Python atexit
-    handler to be registered, so it runs first: it flushes logging and the standard streams
-    and calls os._exit(0). Installed only inside a dask worker, never in the client.
+    A pythonfmu 0.7 library (its stock binary) still loaded at exit (the first ones a process
+    loads stay loaded, and the master keeps every instance that returned fmi2Fatal) frees its
+    interpreter state twice: its static destructor runs from exit(), then its library
+    destructor (finalizePythonInterpreter) touches the freed block, which corrupts the heap
+    ("free(): corrupted unsorted chunks" when the worker closes). The guard is the last Python
+    atexit handler to be registered, so it runs first: it flushes logging and the standard
+    streams and calls os._exit(0). Installed only inside a dask worker, never in the client,
+    and only once a run loaded such a binary (`_needs_exit_guard`).
     """
     if _EXIT_GUARD or os.environ.get("FASCDF_SWEEP_NO_EXIT_GUARD"):
         return
@@ -179,11 +192,12 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     t0 = clock.perf_counter()
     row: dict[str, Any] = {"run_id": task["run_id"], "status": "error", "error": "", "indexes": {}}
     with _RUN_LOCK:
-        _install_exit_guard()
         cwd = os.getcwd()
         path_before = list(sys.path)
         try:
             paths = {name: cached_fmu(sha, task.get("plugin")) for name, sha in task["fmus"].items()}
+            if _needs_exit_guard(paths.values()):
+                _install_exit_guard()
             scenario = task["scenario"]
             components = {name: dataclasses.replace(c, fmu=paths[name]) for name, c in scenario.components.items()}
             scenario = dataclasses.replace(scenario, components=components)
