@@ -54,8 +54,10 @@ static int resolve(void *handle, const char *library, char *reason, size_t reaso
     *(void **)(&py.Py_SetPythonHome) = dlsym(handle, "Py_SetPythonHome");
     *(void **)(&py.Py_SetProgramName) = dlsym(handle, "Py_SetProgramName");
     py.none = (PyObject *)dlsym(handle, "_Py_NoneStruct");
-    if (!py.none) {
-        snprintf(reason, reason_size, "%s has no symbol _Py_NoneStruct", library);
+    py.true_ = (PyObject *)dlsym(handle, "_Py_TrueStruct");
+    py.false_ = (PyObject *)dlsym(handle, "_Py_FalseStruct");
+    if (!py.none || !py.true_ || !py.false_) {
+        snprintf(reason, reason_size, "%s has no symbol _Py_NoneStruct, _Py_TrueStruct or _Py_FalseStruct", library);
         return -1;
     }
     return 0;

@@ -36,6 +36,7 @@ typedef int PyGILStateToken; /* PyGILState_STATE is an int-sized enum */
     X(PyObject *, PyObject_CallObject, (PyObject *, PyObject *))                          \
     X(int, PyObject_IsTrue, (PyObject *))                                                 \
     X(int, PyObject_IsSubclass, (PyObject *, PyObject *))                                 \
+    X(int, PyObject_IsInstance, (PyObject *, PyObject *))                                 \
     X(PyObject *, PyObject_Str, (PyObject *))                                             \
     X(PyObject *, PyTuple_New, (Py_ssize_t))                                              \
     X(int, PyTuple_SetItem, (PyObject *, Py_ssize_t, PyObject *))                         \
@@ -52,6 +53,8 @@ typedef int PyGILStateToken; /* PyGILState_STATE is an int-sized enum */
     X(PyObject *, PyDict_New, (void))                                                     \
     X(int, PyDict_SetItemString, (PyObject *, const char *, PyObject *))                  \
     X(PyObject *, PyDict_Values, (PyObject *))                                            \
+    X(int, PyDict_SetItem, (PyObject *, PyObject *, PyObject *))                          \
+    X(PyObject *, PyDict_GetItem, (PyObject *, PyObject *))                               \
     X(PyObject *, PyFloat_FromDouble, (double))                                           \
     X(double, PyFloat_AsDouble, (PyObject *))                                             \
     X(PyObject *, PyLong_FromLong, (long))                                                \
@@ -78,7 +81,8 @@ typedef struct {
      * the runtime starts an interpreter itself. */
     void (*Py_SetPythonHome)(const wchar_t *);
     void (*Py_SetProgramName)(const wchar_t *);
-    PyObject *none; /* the None singleton (_Py_NoneStruct) */
+    PyObject *none; /* the None, True and False singletons (_Py_NoneStruct, ...) */
+    PyObject *true_, *false_;
 } PythonApi;
 #undef FASCDF_PYTHON_FIELD
 

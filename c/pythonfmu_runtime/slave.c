@@ -236,24 +236,10 @@ done:
     return status;
 }
 
-static void drop_binding(Slave *slave) {
-    python_release(slave->step);
-    slave->step = NULL;
-    free(slave->input_vrs);
-    free(slave->output_vrs);
-    free(slave->inputs);
-    free(slave->outputs);
-    free(slave->slot_of_vr);
-    slave->input_vrs = slave->output_vrs = NULL;
-    slave->inputs = slave->outputs = NULL;
-    slave->slot_of_vr = NULL;
-    slave->n_inputs = slave->n_outputs = slave->slot_count = 0;
-}
-
 int slave_recreate(Slave *slave, const char *function) {
     PyGILStateToken gil;
     if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
-    drop_binding(slave);
+    slave_drop_binding(slave, 1);
     slave_drain_logs(slave);
     python_release(slave->log_queue);
     python_release(slave->slave);
@@ -267,7 +253,7 @@ int slave_recreate(Slave *slave, const char *function) {
 void slave_destroy(Slave *slave) {
     if (py.Py_IsInitialized && py.Py_IsInitialized()) {
         PyGILStateToken gil = py.PyGILState_Ensure();
-        drop_binding(slave);
+        slave_drop_binding(slave, 1);
         slave_drain_logs(slave);
         python_release(slave->log_queue);
         python_release(slave->slave);
@@ -288,196 +274,7 @@ void slave_destroy(Slave *slave) {
     } else {
         /* The interpreter is gone (freed after the host's Python finalised): its objects
          * went with it; only the C memory is ours to free. */
-        slave->step = NULL;
-        drop_binding(slave);
+        slave_drop_binding(slave, 0);
     }
     slave->log_queue = slave->slave = slave->slave_class = slave->kwargs = NULL;
-}
-
-/* Read values of `n` value references through the slave's Real getter into `out`. GIL held. */
-static int get_through_slave(Slave *slave, const char *function, const char *getter, const uint32_t *vrs, size_t n,
-                             double *out) {
-    if (!n) return 0;
-    PyObject *args = py.PyTuple_New(1);
-    if (!args) return -1;
-    py.PyTuple_SetItem(args, 0, slave_vr_list(vrs, n));
-    PyObject *result = slave_call(slave, function, getter, args);
-    PyObject *values = result ? py.PySequence_Tuple(result) : NULL;
-    python_release(result);
-    int status = values && py.PyTuple_Size(values) == (Py_ssize_t)n ? 0 : -1;
-    for (size_t i = 0; status == 0 && i < n; i++) {
-        out[i] = py.PyFloat_AsDouble(py.PyTuple_GetItem(values, (Py_ssize_t)i));
-        if (py.PyErr_Occurred()) status = -1;
-    }
-    if (status != 0 && result) {
-        if (py.PyErr_Occurred()) {
-            slave_report_exception(slave, function);
-        } else {
-            slave_log(slave, SLAVE_ERROR, "%s: %s() did not return %zu numbers", function, getter, n);
-        }
-    }
-    python_release(values);
-    return status;
-}
-
-static int read_vrs(PyObject *sequence, uint32_t **vrs, size_t *n) {
-    PyObject *items = sequence ? py.PySequence_Tuple(sequence) : NULL;
-    if (!items) return -1;
-    *n = (size_t)py.PyTuple_Size(items);
-    *vrs = calloc(*n ? *n : 1, sizeof **vrs);
-    int status = *vrs ? 0 : -1;
-    for (size_t i = 0; status == 0 && i < *n; i++) {
-        unsigned long long vr = py.PyLong_AsUnsignedLongLong(py.PyTuple_GetItem(items, (Py_ssize_t)i));
-        if (py.PyErr_Occurred() || vr > 0xFFFFFFFFull) status = -1;
-        (*vrs)[i] = (uint32_t)vr;
-    }
-    python_release(items);
-    return status;
-}
-
-static int bind_locked(Slave *slave, const char *function) {
-    if (!slave->slave || py.PyObject_HasAttrString(slave->slave, "native_step_binding") != 1) return SLAVE_OK;
-    PyObject *result = slave_call(slave, function, "native_step_binding", NULL);
-    PyObject *binding = result ? py.PySequence_Tuple(result) : NULL;
-    python_release(result);
-    if (!binding) return result ? (slave_report_exception(slave, function), SLAVE_ERROR) : SLAVE_ERROR;
-    int status = SLAVE_ERROR;
-    if (py.PyTuple_Size(binding) != 3) {
-        slave_log(slave, SLAVE_ERROR, "%s: native_step_binding() must return (input vrs, output vrs, step)", function);
-        goto done;
-    }
-    if (read_vrs(py.PyTuple_GetItem(binding, 0), &slave->input_vrs, &slave->n_inputs) != 0 ||
-        read_vrs(py.PyTuple_GetItem(binding, 1), &slave->output_vrs, &slave->n_outputs) != 0) {
-        if (py.PyErr_Occurred()) slave_report_exception(slave, function);
-        else slave_log(slave, SLAVE_ERROR, "%s: native_step_binding(): value references must be ints", function);
-        goto done;
-    }
-    uint32_t largest = 0;
-    for (size_t i = 0; i < slave->n_inputs; i++) largest = slave->input_vrs[i] > largest ? slave->input_vrs[i] : largest;
-    for (size_t i = 0; i < slave->n_outputs; i++) largest = slave->output_vrs[i] > largest ? slave->output_vrs[i] : largest;
-    slave->slot_count = (size_t)largest + 1;
-    slave->slot_of_vr = calloc(slave->slot_count, sizeof *slave->slot_of_vr);
-    slave->inputs = calloc(slave->n_inputs ? slave->n_inputs : 1, sizeof *slave->inputs);
-    slave->outputs = calloc(slave->n_outputs ? slave->n_outputs : 1, sizeof *slave->outputs);
-    if (!slave->slot_of_vr || !slave->inputs || !slave->outputs) {
-        slave_log(slave, SLAVE_ERROR, "%s: out of memory", function);
-        goto done;
-    }
-    for (size_t i = 0; i < slave->n_inputs + slave->n_outputs; i++) {
-        int is_input = i < slave->n_inputs;
-        uint32_t vr = is_input ? slave->input_vrs[i] : slave->output_vrs[i - slave->n_inputs];
-        if (slave->slot_of_vr[vr]) {
-            slave_log(slave, SLAVE_ERROR, "%s: native_step_binding() names value reference %u twice", function, vr);
-            goto done;
-        }
-        slave->slot_of_vr[vr] = is_input ? (int32_t)(i + 1) : -(int32_t)(i - slave->n_inputs + 1);
-    }
-    if (get_through_slave(slave, function, slave_real_getter, slave->input_vrs, slave->n_inputs, slave->inputs) != 0 ||
-        get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs, slave->outputs) != 0)
-        goto done;
-    slave->step = py.PyTuple_GetItem(binding, 2);
-    py.Py_IncRef(slave->step);
-    status = SLAVE_OK;
-done:
-    python_release(binding);
-    if (status != SLAVE_OK) drop_binding(slave);
-    return status;
-}
-
-int slave_bind(Slave *slave, const char *function) {
-    PyGILStateToken gil;
-    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
-    drop_binding(slave);
-    int status = bind_locked(slave, function);
-    py.PyGILState_Release(gil);
-    return status;
-}
-
-int slave_step(Slave *slave, const char *function, double time, double step_size) {
-    PyGILStateToken gil;
-    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
-    int status = SLAVE_ERROR;
-    PyObject *args = py.PyTuple_New(3);
-    PyObject *inputs = py.PyTuple_New((Py_ssize_t)slave->n_inputs);
-    if (!args || !inputs) goto python_error;
-    for (size_t i = 0; i < slave->n_inputs; i++) {
-        py.PyTuple_SetItem(inputs, (Py_ssize_t)i, py.PyFloat_FromDouble(slave->inputs[i]));
-    }
-    py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(time));
-    py.PyTuple_SetItem(args, 1, py.PyFloat_FromDouble(step_size));
-    py.PyTuple_SetItem(args, 2, inputs);
-    inputs = NULL;
-    PyObject *result = py.PyObject_CallObject(slave->step, args);
-    python_release(args);
-    args = NULL;
-    if (!result) goto python_error;
-    if (result == py.none) {
-        /* refused (the slave logged why): show the host what the slave holds now */
-        python_release(result);
-        slave_drain_logs(slave);
-        get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs, slave->outputs);
-        status = SLAVE_DISCARD;
-        goto done;
-    }
-    Py_ssize_t n = py.PyTuple_Size(result); /* -1 (TypeError) if not a tuple */
-    if (n != (Py_ssize_t)slave->n_outputs) {
-        py.PyErr_Clear();
-        python_release(result);
-        slave_drain_logs(slave);
-        slave_log(slave, SLAVE_ERROR, "%s: the slave's step() returned %zd values, expected a tuple of %zu",
-                  function, n, slave->n_outputs);
-        goto done;
-    }
-    for (size_t i = 0; i < slave->n_outputs; i++) {
-        slave->outputs[i] = py.PyFloat_AsDouble(py.PyTuple_GetItem(result, (Py_ssize_t)i));
-    }
-    python_release(result);
-    if (py.PyErr_Occurred()) goto python_error;
-    if (py.PyList_Size(slave->log_queue) > 0) slave_drain_logs(slave);
-    status = SLAVE_OK;
-    goto done;
-python_error:
-    python_release(args);
-    python_release(inputs);
-    slave_report_exception(slave, function);
-done:
-    py.PyGILState_Release(gil);
-    return status;
-}
-
-int slave_reload_bound(Slave *slave, const char *function) {
-    if (!slave->step) return SLAVE_OK;
-    PyGILStateToken gil;
-    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
-    int status = get_through_slave(slave, function, slave_real_getter, slave->input_vrs, slave->n_inputs,
-                                   slave->inputs) == 0 &&
-                 get_through_slave(slave, function, slave_real_getter, slave->output_vrs, slave->n_outputs,
-                                   slave->outputs) == 0 ? SLAVE_OK : SLAVE_ERROR;
-    py.PyGILState_Release(gil);
-    return status;
-}
-
-int slave_store_inputs(Slave *slave, const char *function) {
-    if (!slave->step || !slave->n_inputs) return SLAVE_OK;
-    PyGILStateToken gil;
-    if (slave_enter(slave, function, &gil) != 0) return SLAVE_ERROR;
-    PyObject *args = py.PyTuple_New(2);
-    PyObject *values = py.PyList_New((Py_ssize_t)slave->n_inputs);
-    for (size_t i = 0; values && i < slave->n_inputs; i++) {
-        py.PyList_SetItem(values, (Py_ssize_t)i, py.PyFloat_FromDouble(slave->inputs[i]));
-    }
-    int status = SLAVE_ERROR;
-    if (args && values) {
-        py.PyTuple_SetItem(args, 0, slave_vr_list(slave->input_vrs, slave->n_inputs));
-        py.PyTuple_SetItem(args, 1, values);
-        PyObject *result = slave_call(slave, function, slave_real_setter, args);
-        status = result ? SLAVE_OK : SLAVE_ERROR;
-        python_release(result);
-    } else {
-        python_release(args);
-        python_release(values);
-        slave_report_exception(slave, function);
-    }
-    py.PyGILState_Release(gil);
-    return status;
 }

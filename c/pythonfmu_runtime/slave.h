@@ -24,8 +24,10 @@ typedef struct {
     PyObject *slave;
     PyObject *log_queue;     /* the list returned by slave._get_log_queue() */
 
-    /* Fast path, set up by slave_bind() after initialisation. */
-    PyObject *step;          /* step(time, step_size, inputs) -> outputs tuple, or None */
+    /* Fast path, set up by slave_bind() after initialisation (README.md, "fast path"). */
+    PyObject *step;          /* step(time, step_size, inputs) -> outputs or None; or do_step */
+    PyObject *store;         /* NULL, or the dict do_step reads inputs from and writes outputs to */
+    PyObject **input_keys, **output_keys; /* the store's keys of each input and output */
     size_t n_inputs, n_outputs;
     uint32_t *input_vrs, *output_vrs;
     double *inputs, *outputs;
@@ -57,6 +59,9 @@ void slave_drain_logs(Slave *slave);
 
 /* Log a message of the runtime itself (no GIL needed). */
 void slave_log(Slave *slave, int status, const char *format, ...);
+
+/* Forget the fast path (releasing its Python objects if python_alive; GIL held then). */
+void slave_drop_binding(Slave *slave, int python_alive);
 
 /* After initialisation: ask the slave for its binding (native_step_binding()) and read the
  * inputs and outputs into the C buffers. A slave without a binding keeps the plain path

@@ -28,8 +28,8 @@ from fascdf.tools.build.compiled import find_compiler
 RUNTIME_SOURCE_DIR = PROJECT_ROOT / "c" / "pythonfmu_runtime"
 HEADERS = {2: PROJECT_ROOT / "c" / "include" / "fmi2", 3: PROJECT_ROOT / "c" / "include" / "fmi3"}
 #: Sources of each FMI version's library (python_api.c and slave.c are shared).
-SOURCES = {2: ("python_api.c", "slave.c", "fmi2_functions.c", "fmi2_values.c"),
-           3: ("python_api.c", "slave.c", "fmi3_functions.c", "fmi3_values.c")}
+SOURCES = {2: ("python_api.c", "slave.c", "fast_path.c", "fmi2_functions.c", "fmi2_values.c"),
+           3: ("python_api.c", "slave.c", "fast_path.c", "fmi3_functions.c", "fmi3_values.c")}
 #: -fvisibility=hidden: only the FMI functions are exported. No -g: no build paths in the binary.
 FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 LIBS = ("-ldl", "-lpthread")

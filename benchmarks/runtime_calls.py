@@ -1,0 +1,241 @@
+"""Per-call cost of fascdf's FMU runtime (c/pythonfmu_runtime) against pythonfmu's own binary.
+
+    python benchmarks/runtime_calls.py [--repeats 5] [--calls 20000] [--out FILE.json]
+
+The same FMUs are built twice into a temporary folder, with `--runtime fascdf` and with
+`--runtime pythonfmu`: the three blocks, and BenchNull (a do-nothing block with 3 inputs and
+8 outputs, from our glue) used with each block's sizes, so that its numbers are the cost of
+the FMI calls alone. ManipulatorC.fmu (compiled, no Python) is measured as the floor: what
+the ctypes calls cost by themselves.
+
+Each measurement runs in a fresh interpreter (`--child`), which calls the FMU's functions
+through ctypes exactly as our master does (fascdf.fmi.fmi2.Fmi2Instance: preallocated
+arrays, one call per fmi2SetReal / fmi2DoStep / fmi2GetReal) and times, per call:
+  set      fmi2SetReal of the block's Real inputs (one call, all inputs)
+  doStep   fmi2DoStep (1e-4 s)
+  get      fmi2GetReal of the block's Real outputs (one call, all outputs)
+  step     set + doStep + get, one communication step of one block
+each over CALLS calls, minus an empty loop, the median of 5 passes. The children take turns
+(round robin over REPEATS rounds), so a busy period of the shared machine is spread over
+all rows. The table gives the median over the rounds and the ratio fascdf / pythonfmu. A
+block's doStep includes its numerics, which are the same code under both runtimes.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from fascdf.files import atomic_write
+
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / "runtime_calls.json"
+RUNTIMES = ("fascdf", "pythonfmu")
+KINDS = ("set", "doStep", "get", "step")
+BLOCKS = ("Manipulator", "CdfObserver", "FasController")
+#: (inputs, outputs) each block exchanges per step, for BenchNull rows.
+SIZES = {"Manipulator": (1, 4), "CdfObserver": (2, 8), "FasController": (3, 5)}
+STEP = 1e-4
+PASSES = 5
+
+NULL_SLAVE = '''
+from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+
+INPUTS = [f"i{k}" for k in range(1, 4)]
+OUTPUTS = [f"o{k}" for k in range(1, 9)]
+
+
+class BenchNull(BlockSlave):
+    """A block that does nothing: its calls cost what the FMI layer costs."""
+
+    output_dependencies = {name: () for name in OUTPUTS}
+
+    def __init__(self, **kwargs):
+        super().__init__([*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
+                          *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)], **kwargs)
+
+    def do_step(self, current_time, step_size):
+        return True
+'''
+
+
+def build(work: Path) -> dict[str, dict[str, Path]]:
+    """runtime -> FMU name -> path (BenchNull and the three blocks), plus "c" -> ManipulatorC."""
+    from pythonfmu.builder import FmuBuilder
+
+    from fascdf.tools.build.archive import archive_entries, zip_bytes
+    from fascdf.tools.build.blocks import BLOCKS as SOURCES
+    from fascdf.tools.build.blocks import COMMON_PACKAGE
+    from fascdf.tools.build.compiled import build_c_plant
+    from fascdf.tools.build.pythonfmu2 import build_block
+    from fascdf.tools.build.runtime import put_runtime
+
+    script = work / "null" / "bench_null_slave.py"
+    script.parent.mkdir(parents=True)
+    script.write_text(NULL_SLAVE)
+    null = Path(FmuBuilder.build_FMU(script, dest=work / "null", project_files=[COMMON_PACKAGE]))
+    fmus: dict[str, dict[str, Path]] = {}
+    for runtime in RUNTIMES:
+        folder = work / runtime
+        fmus[runtime] = {s.fmu_name: build_block(s, folder, runtime) for s in SOURCES if s.fmu_name in BLOCKS}
+        fmus[runtime]["BenchNull"] = folder / "BenchNull.fmu"
+        fmus[runtime]["BenchNull"].write_bytes(zip_bytes(put_runtime(archive_entries(null), 2, runtime)))
+    fmus["c"] = {"ManipulatorC": build_c_plant(work / "c")}
+    return fmus
+
+
+def child(fmu: Path, n_in: int | None, n_out: int | None, calls: int) -> dict[str, float]:
+    """Per-call microseconds of each kind, for one FMU, in this (fresh) interpreter."""
+    from fascdf.fmi.fmi2 import Fmi2Instance
+    from fascdf.fmi.loader import read_interface
+
+    interface = read_interface(fmu, "bench", "fmu")
+    unpack = Path(tempfile.mkdtemp(prefix="bench_calls_"))
+    try:
+        instance = Fmi2Instance(interface, "bench", unpack)
+        instance.call("setupExperiment", None, 0.0)
+        instance.call("enterInitializationMode")
+        instance.call("exitInitializationMode")
+        variables = interface.variables.values()
+        inputs = [v.name for v in variables if v.causality == "input" and v.type == "Real"][:n_in]
+        outputs = [v.name for v in variables if v.causality == "output" and v.type == "Real"][:n_out]
+        in_vrs, in_values, ni = instance.real_buffers(inputs)
+        out_vrs, out_values, no = instance.real_buffers(outputs)
+        component = instance._component
+        set_real, do_step, get_real = instance._set_real, instance._do_step, instance._get_real
+        get_real(component, in_vrs, ni, in_values)  # set what the FMU holds: the run stays as it is
+        clock = [0]
+
+        def loop(kind: str) -> float:
+            k0 = clock[0]
+            times = [(k0 + k) * STEP for k in range(calls)]
+            start = time.perf_counter()
+            if kind == "set":
+                for _ in times:
+                    set_real(component, in_vrs, ni, in_values)
+            elif kind == "get":
+                for _ in times:
+                    get_real(component, out_vrs, no, out_values)
+            elif kind == "doStep":
+                for t in times:
+                    do_step(component, t, STEP, 1)
+            elif kind == "step":
+                for t in times:
+                    set_real(component, in_vrs, ni, in_values)
+                    do_step(component, t, STEP, 1)
+                    get_real(component, out_vrs, no, out_values)
+            else:
+                for _ in times:
+                    pass
+            elapsed = time.perf_counter() - start
+            if kind in ("doStep", "step"):
+                clock[0] += calls
+            return elapsed
+
+        result = {}
+        for kind in KINDS:
+            loop(kind)  # warm-up
+            passes = [(loop(kind) - loop("empty")) / calls * 1e6 for _ in range(PASSES)]
+            result[kind] = statistics.median(passes)
+        instance.free()
+        return result
+    finally:
+        shutil.rmtree(unpack, ignore_errors=True)
+
+
+def rows_to_measure(fmus: dict[str, dict[str, Path]]) -> list[dict[str, Any]]:
+    rows = []
+    for block in BLOCKS:
+        n_in, n_out = SIZES[block]
+        for runtime in RUNTIMES:
+            rows.append({"fmu": "BenchNull", "sizes_of": block, "runtime": runtime, "n_in": n_in, "n_out": n_out,
+                         "path": fmus[runtime]["BenchNull"]})
+    for block in BLOCKS:
+        for runtime in RUNTIMES:
+            rows.append({"fmu": block, "sizes_of": block, "runtime": runtime, "n_in": None, "n_out": None,
+                         "path": fmus[runtime][block]})
+    rows.append({"fmu": "ManipulatorC", "sizes_of": "Manipulator", "runtime": "none (C)", "n_in": None,
+                 "n_out": None, "path": fmus["c"]["ManipulatorC"]})
+    return rows
+
+
+def run_child(row: dict[str, Any], calls: int) -> dict[str, float]:
+    command = [sys.executable, __file__, "--child", str(row["path"]), str(row["n_in"] or 0), str(row["n_out"] or 0),
+               "--calls", str(calls)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"child for {row['fmu']} ({row['runtime']}) failed ({done.returncode}):\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    by_key = {(r["fmu"], r["sizes_of"], r["runtime"]): r for r in rows}
+    lines = ["| FMU (sizes of) | runtime | " + " | ".join(f"{k} [us]" for k in KINDS) + " | step: fascdf / pythonfmu |",
+             "|---|---|" + "---|" * (len(KINDS) + 1)]
+    for r in rows:
+        medians = r["median_us"]
+        ratio = ""
+        if r["runtime"] == "fascdf":
+            other = by_key[(r["fmu"], r["sizes_of"], "pythonfmu")]["median_us"]["step"]
+            ratio = f"{medians['step'] / other:.3f}"
+        label = f"{r['fmu']} ({r['sizes_of']}: {SIZES[r['sizes_of']][0]} in, {SIZES[r['sizes_of']][1]} out)" \
+            if r["fmu"] == "BenchNull" else r["fmu"]
+        lines.append(f"| {label} | {r['runtime']} | " + " | ".join(f"{medians[k]:.3f}" for k in KINDS) +
+                     f" | {ratio} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--calls", type=int, default=20000)
+    parser.add_argument("--out", default=str(DEFAULT_OUT))
+    parser.add_argument("--child", nargs=3, metavar=("FMU", "N_IN", "N_OUT"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        fmu, n_in, n_out = args.child
+        print(json.dumps(child(Path(fmu), int(n_in) or None, int(n_out) or None, args.calls)))
+        return 0
+    load_before = os.getloadavg()
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="fascdf_runtime_calls_") as folder:
+        rows = rows_to_measure(build(Path(folder)))
+        samples: dict[int, list[dict[str, float]]] = {i: [] for i in range(len(rows))}
+        for _ in range(args.repeats):
+            for i, row in enumerate(rows):
+                samples[i].append(run_child(row, args.calls))
+    results = []
+    for i, row in enumerate(rows):
+        results.append({key: row[key] for key in ("fmu", "sizes_of", "runtime")} | {
+            "median_us": {k: statistics.median(s[k] for s in samples[i]) for k in KINDS},
+            "samples_us": samples[i]})
+    document = {
+        "benchmark": "benchmarks/runtime_calls.py",
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "python": sys.version.split()[0], "platform": platform.platform(), "cpus": os.cpu_count(),
+        "load_average_before": load_before, "load_average_after": os.getloadavg(),
+        "repeats": args.repeats, "calls": args.calls, "passes": PASSES, "step_s": STEP,
+        "wall_s": time.perf_counter() - started, "rows": results,
+        "table": table(results),
+    }
+    atomic_write(Path(args.out), (json.dumps(document, indent=1) + "\n").encode())
+    print(document["table"])
+    print(f"\nload average before {load_before}, after {document['load_average_after']}; JSON: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
