@@ -43,6 +43,7 @@ from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariab
 
 from fascdf_common.fmi_slave import (
     _BASE_UNITS, BlockSlave, ParameterError, VariableSpec, check_dependency_tables, expand_dependencies)
+from fascdf_common.native_step import NativeStepMixin
 
 __all__ = ["ArraySpec", "BlockSlave3", "ParameterError", "VariableSpec", "block_variables", "group_arrays"]
 
@@ -136,7 +137,7 @@ def block_variables(block: type[BlockSlave]) -> tuple[VariableSpec, ...]:
     return specs
 
 
-class BlockSlave3(Fmi3Slave):
+class BlockSlave3(NativeStepMixin, Fmi3Slave):
     """Base of the fascdf FMI 3 FMU classes: an FMI 2 block's variables, structure and numerics.
 
     A subclass sets `fmi2_block`; the block's own functions are then bound to it (its

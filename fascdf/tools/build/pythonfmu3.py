@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fascdf.files import atomic_write
-from fascdf.tools.build.archive import normalise_archive
+from fascdf.tools.build.archive import archive_entries, zip_bytes
 from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
 from fascdf.tools.build.pythonfmu2 import source_digest
+from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime
 
 
 @dataclass(frozen=True)
@@ -97,8 +98,11 @@ def _pythonfmu_sources(staging: Path) -> Path:
     return package
 
 
-def build_block3(block: Block3Source, out_dir: Path) -> Path:
-    """Build one block into out_dir/<fmu_name>.fmu (FMI 3.0 Co-Simulation) and return its path."""
+def build_block3(block: Block3Source, out_dir: Path, runtime: str = DEFAULT_RUNTIME) -> Path:
+    """Build one block into out_dir/<fmu_name>.fmu (FMI 3.0 Co-Simulation) and return its path.
+    runtime "fascdf" puts fascdf's runtime (c/pythonfmu_runtime) in place of pythonfmu3's
+    binary; "pythonfmu" keeps the stock one."""
+    check_runtime(runtime)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="fascdf_build3_") as staging_name:
@@ -118,14 +122,13 @@ def build_block3(block: Block3Source, out_dir: Path) -> Path:
         built = Path(done.stdout.strip().splitlines()[-1])
         if built.name != target.name:
             raise RuntimeError(f"pythonfmu3 built {built.name}, expected {target.name}")
-        normalise_archive(built)
-        atomic_write(target, built.read_bytes())
+        atomic_write(target, zip_bytes(put_runtime(archive_entries(built), 3, runtime)))
     return target
 
 
-def build_all_fmi3(out_dir: Path) -> list[Path]:
+def build_all_fmi3(out_dir: Path, runtime: str = DEFAULT_RUNTIME) -> list[Path]:
     """Manipulator.fmu, CdfObserver.fmu, FasController.fmu (FMI 3.0) into out_dir."""
-    return [build_block3(block, Path(out_dir)) for block in BLOCKS3]
+    return [build_block3(block, Path(out_dir), runtime) for block in BLOCKS3]
 
 
 __all__ = ["BLOCKS3", "Block3Source", "PROJECT_ROOT", "build_all_fmi3", "build_block3", "source_digest3"]

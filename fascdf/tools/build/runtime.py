@@ -37,6 +37,8 @@ LIBS = ("-ldl", "-lpthread")
 RUNTIMES = ("fascdf", "pythonfmu")
 DEFAULT_RUNTIME = "fascdf"
 PLATFORM = "linux64"
+#: Where each FMI version keeps the x86-64 Linux binary.
+BINARY_FOLDERS = {2: "binaries/linux64/", 3: "binaries/x86_64-linux/"}
 COMPILE_TIMEOUT = 300
 
 #: Bytes every build of the runtime carries (python_api.c), so a binary can be told apart
@@ -148,22 +150,23 @@ def put_runtime(entries: dict[str, bytes], fmi_version: int, runtime: str) -> di
     runtime is "pythonfmu"). The Windows binary, if any, stays pythonfmu's."""
     if check_runtime(runtime) == "pythonfmu":
         return entries
-    binaries = [name for name in entries if name.startswith(f"binaries/{PLATFORM}/") and name.endswith(".so")]
+    folder = BINARY_FOLDERS[fmi_version]
+    binaries = [name for name in entries if name.startswith(folder) and name.endswith(".so")]
     if len(binaries) != 1:
-        raise RuntimeError(f"expected one {PLATFORM} binary in the built FMU, found {binaries}")
+        raise RuntimeError(f"expected one {folder}*.so in the built FMU, found {binaries}")
     return {**entries, binaries[0]: runtime_binary(fmi_version)}
 
 
 def carries_stock_pythonfmu_binary(fmu: Path) -> bool:
-    """True for a pythonfmu FMU (resources/slavemodule.txt) whose Linux binary is not
-    fascdf's runtime: pythonfmu's own, which corrupts the heap when the process exits."""
+    """True for a pythonfmu or pythonfmu3 FMU (resources/slavemodule.txt) whose Linux binary is
+    not fascdf's runtime: the one they ship, which corrupts the heap when the process exits."""
     import zipfile
 
     with zipfile.ZipFile(fmu) as archive:
         names = archive.namelist()
         if "resources/slavemodule.txt" not in names:
             return False
-        binaries = [n for n in names if n.startswith(f"binaries/{PLATFORM}/") and n.endswith(".so")]
+        binaries = [n for n in names if n.startswith(tuple(BINARY_FOLDERS.values())) and n.endswith(".so")]
         return any(RUNTIME_MARKER not in archive.read(name) for name in binaries)
 
 
