@@ -245,7 +245,7 @@ def test_environment_from_the_recorded_path_or_pythonpath(host: Path, unpacked: 
     assert_clean_run(run_host(host, unpacked["CdfObserver"].group(), env, steps=10), ["0 0 0"])
 
 
-def test_missing_package_or_libpython_is_a_clear_instantiation_error(host: Path, probe: Unpacked,
+def test_missing_package_libpython_or_wrong_guid_is_a_clear_instantiation_error(host: Path, probe: Unpacked,
                                                                       unpacked: dict[str, Unpacked]) -> None:
     missing = run_host(host, probe.group(), host_env(PROBE_IMPORT="fascdf_not_installed"), steps=1)
     assert missing.returncode == 1 and "fmi2Instantiate failed" in missing.stderr
@@ -255,6 +255,11 @@ def test_missing_package_or_libpython_is_a_clear_instantiation_error(host: Path,
                          steps=1)
     assert no_python.returncode == 1 and "fmi2Instantiate failed" in no_python.stderr
     assert "cannot load libpython" in no_python.stderr and "set FASCDF_LIBPYTHON" in no_python.stderr
+    wrong = unpacked["CdfObserver"].group()
+    wrong[2] = "{00000000-0000-0000-0000-000000000000}"
+    mismatch = run_host(host, wrong, host_env(), steps=1)
+    assert mismatch.returncode == 1 and "fmi2Instantiate: guid {00000000-" in mismatch.stderr
+    assert "does not match this FMU's modelDescription.xml" in mismatch.stderr
 
 
 # -- baseline: the same host with pythonfmu's stock binary ----------------------------------------

@@ -93,7 +93,6 @@ static void free_instance(Instance *instance) {
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    (void)fmuGUID; /* one binary serves every pythonfmu FMU: the model description holds the GUID */
     Instance *instance = calloc(1, sizeof *instance);
     if (!instance) return NULL;
     instance->name = strdup(instanceName ? instanceName : "");
@@ -113,6 +112,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         slave_log(&instance->slave, SLAVE_ERROR, "fmi2Instantiate: no resource location given");
         goto fail;
     }
+    if (slave_check_token(&instance->slave, "fmi2Instantiate", resources, "guid", fmuGUID) != 0) goto fail;
     if (python_attach(reason, sizeof reason) != 0) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi2Instantiate: %s", reason);
         goto fail;

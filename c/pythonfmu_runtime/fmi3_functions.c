@@ -70,7 +70,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)instantiationToken, (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
+    (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
     Instance *instance = calloc(1, sizeof *instance);
     if (!instance) return NULL;
@@ -93,6 +93,9 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
         goto fail;
     }
     for (size_t n = strlen(resources); n > 1 && resources[n - 1] == '/'; n--) resources[n - 1] = '\0';
+    if (slave_check_token(&instance->slave, "fmi3InstantiateCoSimulation", resources, "instantiationToken",
+                          instantiationToken) != 0)
+        goto fail;
     if (python_attach(reason, sizeof reason) != 0) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: %s", reason);
         goto fail;

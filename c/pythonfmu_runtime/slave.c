@@ -171,6 +171,29 @@ static int read_module_name(Slave *slave, const char *resources, char *name, siz
     return 0;
 }
 
+int slave_check_token(Slave *slave, const char *function, const char *resources, const char *attribute,
+                      const char *token) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s/../modelDescription.xml", resources);
+    FILE *file = fopen(path, "rb");
+    if (!file) return 0; /* an importer that unpacked only the resources */
+    char head[16384];
+    size_t n = fread(head, 1, sizeof head - 1, file);
+    fclose(file);
+    head[n] = '\0';
+    char pattern[64];
+    snprintf(pattern, sizeof pattern, " %s=\"", attribute);
+    const char *found = strstr(head, pattern);
+    if (!found) return 0;
+    found += strlen(pattern);
+    const char *end = strchr(found, '"');
+    size_t length = end ? (size_t)(end - found) : 0;
+    if (token && end && strlen(token) == length && strncmp(found, token, length) == 0) return 0;
+    slave_log(slave, SLAVE_ERROR, "%s: %s %s does not match this FMU's modelDescription.xml (%.*s)", function,
+              attribute, token ? token : "(none)", (int)length, found);
+    return -1;
+}
+
 static int instantiate(Slave *slave, const char *function) {
     PyObject *args = py.PyTuple_New(0);
     PyObject *object = args ? py.PyObject_Call(slave->slave_class, args, slave->kwargs) : NULL;

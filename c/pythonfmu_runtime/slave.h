@@ -41,6 +41,12 @@ typedef struct {
 int slave_create(Slave *slave, const char *function, const char *resources, const char *instance_name,
                  int visible, const char *base_module, const char *base_class);
 
+/* 0 if RESOURCES/../modelDescription.xml names `token` in its `attribute` (guid for FMI 2,
+ * instantiationToken for FMI 3), or has no such file; -1 after logging the mismatch. One
+ * binary serves every pythonfmu FMU, so the model description is what it is checked against. */
+int slave_check_token(Slave *slave, const char *function, const char *resources, const char *attribute,
+                      const char *token);
+
 /* A fresh slave object of the same class (fmi2Reset / fmi3Reset); drops the fast path. */
 int slave_recreate(Slave *slave, const char *function);
 
