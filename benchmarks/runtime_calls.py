@@ -2,6 +2,8 @@
 
     python benchmarks/runtime_calls.py [--repeats 5] [--calls 20000] [--out FILE.json]
 
+(default output: benchmarks/results/runtime_calls-<UTC date>.json)
+
 The same FMUs are built twice into a temporary folder, with `--runtime fascdf` and with
 `--runtime pythonfmu`: the three blocks, and BenchNull (a do-nothing block with 3 inputs and
 8 outputs, from our glue) used with each block's sizes, so that its numbers are the cost of
@@ -40,9 +42,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from fascdf.files import atomic_write
+from fascdf.files import atomic_write  # noqa: E402 (after the sys.path entry above)
 
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "runtime_calls.json"
+#: a dated file per run, so the docs can cite a run that a rerun does not overwrite
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / f"runtime_calls-{datetime.datetime.now(datetime.UTC):%Y-%m-%d}.json"
 RUNTIMES = ("fascdf", "pythonfmu")
 KINDS = ("set", "doStep", "get", "step")
 BLOCKS = ("Manipulator", "CdfObserver", "FasController")
@@ -52,7 +55,8 @@ STEP = 1e-4
 PASSES = 5
 
 NULL_SLAVE = '''
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 INPUTS = [f"i{k}" for k in range(1, 4)]
 OUTPUTS = [f"o{k}" for k in range(1, 9)]
@@ -63,9 +67,10 @@ class BenchNull(BlockSlave):
 
     output_dependencies = {name: () for name in OUTPUTS}
 
-    def __init__(self, **kwargs):
-        super().__init__([*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
-                          *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)], **kwargs)
+    @classmethod
+    def variables(cls):
+        return [*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
+                *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)]
 
     def do_step(self, current_time, step_size):
         return True
@@ -177,7 +182,8 @@ def run_child(row: dict[str, Any], calls: int) -> dict[str, float]:
                "--calls", str(calls)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, check=False)
     if done.returncode != 0:
-        raise SystemExit(f"child for {row['fmu']} ({row['runtime']}) failed ({done.returncode}):\n{done.stderr[-2000:]}")
+        raise SystemExit(f"child for {row['fmu']} ({row['runtime']}) failed ({done.returncode}):\n"
+                         f"{done.stderr[-2000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 

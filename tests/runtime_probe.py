@@ -12,7 +12,8 @@ from fascdf.tools.build.runtime import put_runtime
 
 PROBE_SOURCE = textwrap.dedent('''
     import importlib, os, sys
-    from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+    from fascdf_common.block_glue import VariableSpec
+    from fascdf_common.fmi2_slave import BlockSlave
 
 
     class RuntimeProbe(BlockSlave):
@@ -23,14 +24,20 @@ PROBE_SOURCE = textwrap.dedent('''
         def __init__(self, **kwargs):
             if os.environ.get("PROBE_IMPORT"):  # a package the environment lacks
                 importlib.import_module(os.environ["PROBE_IMPORT"])
-            super().__init__([
+            super().__init__(**kwargs)
+
+        @classmethod
+        def variables(cls):
+            return [
                 VariableSpec("u", "input", 0.0, "input"),
                 VariableSpec("y", "output", 0.0, "the input, passed through"),
                 VariableSpec("blas_threads", "output", 0.0, "OPENBLAS_NUM_THREADS in the slave's environment"),
                 VariableSpec("resources_first", "output", 0.0, "1 if sys.path[0] is the FMU's resources"),
                 VariableSpec("in_venv", "output", 0.0, "1 if sys.prefix is a virtual environment"),
                 VariableSpec("fail_at_step", "parameter", -1, "raise RuntimeError in this step (-1: never)"),
-            ], **kwargs)
+            ]
+
+        def init_state(self):
             self.steps = 0
 
         def configure(self):

@@ -29,8 +29,8 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fascdf.fmi.fmi2 import Fmi2Instance
-from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.fmi.fmi3 import Fmi3Instance
+from fascdf.fmi.loader import open_instance, read_interface
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
@@ -106,7 +106,8 @@ def test_bundled_packages(fmu3_dir: Path, name: str) -> None:
     assert f"resources/{SLAVE_MODULES[name]}.py" in names
     assert f"resources/{SLAVE_MODULES[name][:-1]}.py" in names  # the FMI 2 script it wraps, top level
     assert "resources/pythonfmu3/fmi3slave.py" in names and "resources/pythonfmu/fmi2slave.py" in names
-    assert "resources/fascdf_common/fmi3_slave.py" in names and "resources/fascdf_common/fmi_slave.py" in names
+    assert {"resources/fascdf_common/fmi3_slave.py", "resources/fascdf_common/fmi2_slave.py",
+            "resources/fascdf_common/block_glue.py"} <= set(names)
     assert f"binaries/x86_64-linux/{name}.so" in names
     assert not any("__pycache__" in n for n in names)
     assert timestamps == {(2020, 1, 1, 0, 0, 0)}
@@ -147,7 +148,8 @@ def test_open_instance_dispatch_and_same_api(fmu_dir: Path, fmu3_dir: Path, tmp_
     made = []
     try:
         for folder, kind in ((fmu_dir, Fmi2Instance), (fmu3_dir, Fmi3Instance)):
-            instance = open_instance(read_interface(folder / "FasController.fmu", "test", "x"), f"c{len(made)}", tmp_path)
+            interface = read_interface(folder / "FasController.fmu", "test", "x")
+            instance = open_instance(interface, f"c{len(made)}", tmp_path)
             made.append(instance)
             assert type(instance) is kind
             for attribute in ("interface", "name", "messages", "worst_status", "freed", "unzip_dir"):
@@ -306,7 +308,8 @@ def test_master_paper_scenario_fmi2_fmi3_mixed(fmu_dir: Path, fmu3_dir: Path, tm
     runs = {label: run(scenario_copy(tmp_path / label, plant, others))
             for label, plant, others in (("fmi2", fmu_dir, fmu_dir), ("fmi3", fmu3_dir, fmu3_dir),
                                          ("mixed", fmu3_dir, fmu_dir))}
-    versions = {label: {c: i.fmi_version for c, i in system.interfaces.items()} for label, (system, _, _) in runs.items()}
+    versions = {label: {c: i.fmi_version for c, i in system.interfaces.items()}
+                for label, (system, _, _) in runs.items()}
     assert versions == {"fmi2": dict.fromkeys(("plant", "observer", "controller"), "2.0"),
                         "fmi3": dict.fromkeys(("plant", "observer", "controller"), "3.0"),
                         "mixed": {"plant": "3.0", "observer": "2.0", "controller": "2.0"}}

@@ -6,14 +6,14 @@ import math
 from pathlib import Path
 
 import pytest
+from test_master import scenario_copy
+from toy_blocks import build_toy_fmus
 
 from fascdf.cli import main
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import assemble
-from test_master import scenario_copy
-from toy_blocks import build_toy_fmus
 
 RAD_PER_DEG = math.pi / 180.0
 
@@ -34,7 +34,8 @@ def vendor_scenario(fmu_dir: Path, folder: Path, vendor: Path, scaled: bool) -> 
     text = text.replace('"plant.y -> controller.y"', f'{{ connect = "plant.theta -> controller.y"{scale} }}')
     text = text.replace('"controller.u -> plant.u"', '"controller.u -> plant.tau"')
     text = text.replace('signals = ["*"]', 'signals = ["controller.*", "observer.*", "plant.theta"]')
-    text = text.replace('rmse_delta = "rmse(plant.y_dot - observer.y_dot_hat)"', 'rmse_delta = "rmse(observer.y_dot_hat)"')
+    text = text.replace('rmse_delta = "rmse(plant.y_dot - observer.y_dot_hat)"',
+                        'rmse_delta = "rmse(observer.y_dot_hat)"')
     text = text.replace('rmse_d1 = "rmse(plant.d1 - observer.d1_hat)"', 'rmse_d1 = "rmse(observer.d1_hat)"')
     path.write_text(text)
     return path
