@@ -5,6 +5,11 @@ dlopen(RTLD_NOW | RTLD_LOCAL), nothing preloaded; the environment's site-package
 by FASCDF_PYTHON_SITE_PACKAGES (or PYTHONPATH, or the path recorded at build time). The
 baseline at the end is the same host with pythonfmu's stock binary
 (`fascdf build --runtime pythonfmu`), which needs LD_PRELOAD of libpython and aborts.
+
+Every host runs with glibc's MALLOC_PERTURB_ set: freed memory is overwritten, so a use
+after free (pythonfmu 0.7's at process exit) fails every time instead of now and then
+(measured with the stock binary from a shell: 1 to 3 aborts in 3 runs without it, 12 in 12
+with it; from the pytest process 2 to 4 in 5 with it).
 """
 from __future__ import annotations
 
@@ -79,6 +84,7 @@ def host_env(preload: bool = False, **variables: str) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
     env["FASCDF_PYTHON_SITE_PACKAGES"] = SITE_PACKAGES
+    env["MALLOC_PERTURB_"] = "165"
     if preload:
         env["LD_PRELOAD"] = str(LIBPYTHON)
     env.update(variables)
@@ -267,9 +273,11 @@ def test_baseline_stock_binary_needs_preload_aborts_at_exit_and_is_fatal(host: P
                                                                          stock: dict[str, Unpacked]) -> None:
     unloadable = run_host(host, stock["Manipulator"].group(), host_env(), steps=1)
     assert unloadable.returncode == 1 and "undefined symbol: _Py_NoneStruct" in unloadable.stderr
-    preloaded = [run_host(host, stock["CdfObserver"].group(), host_env(preload=True)) for _ in range(3)]
-    aborted = [r for r in preloaded if r.returncode == -signal.SIGABRT]
-    print(f"stock CdfObserver with LD_PRELOAD: {len(aborted)} of {len(preloaded)} runs aborted after 'done'")
+    # heap corruption is detected by chance: 2 to 4 of 5 runs abort here, so 8 runs, at least one
+    preloaded = [run_host(host, stock["CdfObserver"].group(), host_env(preload=True)) for _ in range(8)]
+    aborted = [r for r in preloaded if r.returncode == -signal.SIGABRT and "corrupted" in r.stderr]
+    print(f"stock CdfObserver with LD_PRELOAD: {len(aborted)} of {len(preloaded)} runs aborted after 'done' "
+          f"(exit statuses {[r.returncode for r in preloaded]})")
     assert aborted and all(r.stdout.splitlines()[-1] == "done" for r in preloaded)
     fatal = run_host(host, stock["CdfObserver"].group(alpha=0.5) + ["expect-init", "3"], host_env(preload=True))
     assert "init 0 0 0 status 4" in fatal.stdout.splitlines() and fatal.returncode != 0

@@ -203,14 +203,23 @@ def test_exit_guard_is_only_for_pythonfmus_stock_binary(fmu_dir: Path, tmp_path:
 
 
 def test_runtime_is_thread_safe_across_instances(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
-    """Two instances stepped from two threads at once (each takes the GIL per call)."""
-    def run(name: str) -> list[float]:
+    """Two instances stepped from two threads at once (each call takes the GIL itself). They
+    are loaded and freed in this thread: fmpy changes the process's working directory while
+    it loads a binary, which is not safe to do from two threads."""
+    def opened(name: str):
         instance = open_instance(read_interface(fmu_paths["Manipulator"], "test", "fmu"), name, tmp_path)
         instance.call("setupExperiment", None, 0.0)
         instance.call("enterInitializationMode")
         instance.call("exitInitializationMode")
+        return instance
+
+    barrier = threading.Barrier(2)
+
+    def run(instance, wait: bool) -> list[float]:
         vrs, values, n = instance.real_buffers(["y", "y_dot"])
         uvrs, u, m = instance.real_buffers(["u"])
+        if wait:
+            barrier.wait()
         out = []
         for k in range(2000):
             u[0] = 0.3
@@ -218,15 +227,12 @@ def test_runtime_is_thread_safe_across_instances(fmu_paths: dict[str, Path], tmp
             instance.do_step(k * 1e-4, 1e-4)
             instance.get_reals(vrs, values, n)
             out.append(values[0])
-        instance.free()
         return out
 
-    barrier = threading.Barrier(2)
-
-    def together(name: str) -> list[float]:
-        barrier.wait()
-        return run(name)
-
+    instances = [opened(name) for name in ("a", "b", "c")]
     with ThreadPoolExecutor(max_workers=2) as pool:
-        first, second = pool.map(together, ["a", "b"])
-    assert first == second == run("c")
+        first, second = pool.map(run, instances[:2], [True, True])
+    alone = run(instances[2], False)
+    for instance in instances:
+        instance.free()
+    assert first == second == alone

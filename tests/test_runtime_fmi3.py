@@ -70,6 +70,7 @@ def host_env(preload: bool = False) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
     env["FASCDF_PYTHON_SITE_PACKAGES"] = ":".join(site.getsitepackages())
+    env["MALLOC_PERTURB_"] = "165"  # freed memory overwritten: a use after free fails every time
     if preload:
         env["LD_PRELOAD"] = str(LIBPYTHON)
     return env

@@ -50,6 +50,8 @@ typedef int PyGILStateToken; /* PyGILState_STATE is an int-sized enum */
     X(int, PyList_SetSlice, (PyObject *, Py_ssize_t, Py_ssize_t, PyObject *))             \
     X(PyObject *, PySequence_Tuple, (PyObject *))                                         \
     X(int, PySequence_Contains, (PyObject *, PyObject *))                                 \
+    X(Py_ssize_t, PySequence_Index, (PyObject *, PyObject *))                             \
+    X(int, PySequence_DelItem, (PyObject *, Py_ssize_t))                                  \
     X(PyObject *, PyDict_New, (void))                                                     \
     X(int, PyDict_SetItemString, (PyObject *, const char *, PyObject *))                  \
     X(PyObject *, PyDict_Values, (PyObject *))                                            \

@@ -228,8 +228,13 @@ int slave_create(Slave *slave, const char *function, const char *resources, cons
     PyObject *folder = py.PyUnicode_DecodeFSDefault(resources);
     PyObject *module = NULL, *base_owner = NULL, *base = NULL;
     if (!path || !folder) goto python_error;
-    int present = py.PySequence_Contains(path, folder);
-    if (present < 0 || (present == 0 && py.PyList_Insert(path, 0, folder) != 0)) goto python_error;
+    /* first on sys.path, even if an earlier instance (or anything else) put it further back */
+    int present;
+    while ((present = py.PySequence_Contains(path, folder)) == 1) {
+        Py_ssize_t where = py.PySequence_Index(path, folder);
+        if (where < 0 || py.PySequence_DelItem(path, where) != 0) goto python_error;
+    }
+    if (present < 0 || py.PyList_Insert(path, 0, folder) != 0) goto python_error;
     module = py.PyImport_ImportModule(module_name);
     if (!module) goto python_error;
     base_owner = py.PyImport_ImportModule(base_module);

@@ -16,7 +16,7 @@ from pathlib import Path
 from fascdf.files import atomic_write
 from fascdf.tools.build.archive import archive_entries, zip_bytes
 from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, BlockSource
-from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime
+from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime, runtime_binary
 
 
 def is_fmi3_only(name: str) -> bool:
@@ -42,8 +42,8 @@ def build_block(block: BlockSource, out_dir: Path, runtime: str = DEFAULT_RUNTIM
     keeps the stock one."""
     from pythonfmu.builder import FmuBuilder
 
-    check_runtime(runtime)
-
+    if check_runtime(runtime) == "fascdf":
+        runtime_binary(2)  # no compiler, no libpython: fail before anything is built
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
     previous = os.environ.get("FASCDF_BUILD_DIGEST")
@@ -65,7 +65,7 @@ def build_block(block: BlockSource, out_dir: Path, runtime: str = DEFAULT_RUNTIM
             os.environ.pop("FASCDF_BUILD_DIGEST", None)
         else:
             os.environ["FASCDF_BUILD_DIGEST"] = previous
-    sys.modules.pop(block.script_path.stem, None)  # the builder imported the script
+        sys.modules.pop(block.script_path.stem, None)  # the builder imported the script
     return target
 
 

@@ -35,7 +35,7 @@ from fascdf.tools.build.archive import archive_entries, zip_bytes
 from fascdf.tools.build.blocks import BLOCKS as FMI2_BLOCKS
 from fascdf.tools.build.blocks import COMMON_PACKAGE, PROJECT_ROOT, BlockSource
 from fascdf.tools.build.pythonfmu2 import source_digest
-from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime
+from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime, runtime_binary
 
 #: The FMI 3 slave script of a block: pythonfmu3 finds the class by the `Fmi3Slave` in its
 #: class line (a regex that allows no call there); everything else comes from the FMI 2
@@ -126,7 +126,8 @@ def build_block3(block: Block3Source, out_dir: Path, runtime: str = DEFAULT_RUNT
     """Build one block into out_dir/<fmu_name>.fmu (FMI 3.0 Co-Simulation) and return its path.
     runtime "fascdf" puts fascdf's runtime (c/pythonfmu_runtime) in place of pythonfmu3's
     binary; "pythonfmu" keeps the stock one."""
-    check_runtime(runtime)
+    if check_runtime(runtime) == "fascdf":
+        runtime_binary(3)  # no compiler, no libpython: fail before anything is built
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="fascdf_build3_") as staging_name:
