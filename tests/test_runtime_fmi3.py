@@ -1,6 +1,6 @@
 """fascdf's runtime in the FMI 3 builds (`fascdf build --fmi 3`), in place of pythonfmu3's binary.
 
-tests/native/fmi3_host.c is a C-only FMI 3 importer (dlopen(RTLD_NOW | RTLD_LOCAL), nothing
+tests/native/fmi3_runtime_host.c is a C-only FMI 3 importer (dlopen(RTLD_NOW | RTLD_LOCAL), nothing
 preloaded). The baseline is the same host with pythonfmu3's own binary.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ from fascdf.tools.build.blocks import PROJECT_ROOT
 from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 from fascdf.tools.build.runtime import RUNTIME_MARKER
 
-HOST_SOURCE = Path(__file__).parent / "native" / "fmi3_host.c"
+HOST_SOURCE = Path(__file__).parent / "native" / "fmi3_runtime_host.c"
 FMI3_HEADERS = PROJECT_ROOT / "c" / "include" / "fmi3"
 LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("LDLIBRARY")
 BLOCKS = ("Manipulator", "CdfObserver", "FasController")
@@ -82,7 +82,7 @@ def run_host(host: Path, args: list[str], env: dict[str, str]) -> subprocess.Com
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    binary = tmp_path_factory.mktemp("host3") / "fmi3_host"
+    binary = tmp_path_factory.mktemp("host3") / "fmi3_runtime_host"
     subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-O1", f"-I{FMI3_HEADERS}", str(HOST_SOURCE),
                     "-o", str(binary), "-ldl", "-lm"], check=True)
     return binary

@@ -1,7 +1,7 @@
 /* A native FMI 3 Co-Simulation importer for the tests (C only, dlopen(RTLD_NOW | RTLD_LOCAL),
  * nothing preloaded): the FMI 3 counterpart of fmi2_host.c, smaller.
  *
- * usage: fmi3_host LIBRARY TOKEN RESOURCE_PATH STEPS STEP_SIZE [OPTION...]
+ * usage: fmi3_runtime_host LIBRARY TOKEN RESOURCE_PATH STEPS STEP_SIZE [OPTION...]
  *   OPTION: real VR VALUE               fmi3SetFloat64 in initialisation mode
  *           input VR                    before each step: 0.1 + 0.5 sin(3 t)
  *           output VR                   printed after each step: "out STEP v..."
@@ -25,7 +25,7 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
 
 int main(int argc, char **argv) {
     if (argc < 6) {
-        fprintf(stderr, "usage: fmi3_host LIBRARY TOKEN RESOURCE_PATH STEPS STEP_SIZE [OPTION...]\n");
+        fprintf(stderr, "usage: fmi3_runtime_host LIBRARY TOKEN RESOURCE_PATH STEPS STEP_SIZE [OPTION...]\n");
         return 2;
     }
     int steps = atoi(argv[4]);
