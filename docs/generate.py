@@ -121,6 +121,28 @@ def results_alpha() -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- fascdf's FMU runtime (benchmarks/README.md) -------------------------------------------------
+def runtime_calls() -> str:
+    """The newest benchmarks/results/runtime_calls-<date>.json (benchmarks/runtime_calls.py)."""
+    path = sorted((ROOT / "benchmarks" / "results").glob("runtime_calls-*.json"))[-1]
+    result = json.loads(path.read_text())
+    rows = {(r["fmu"], r["sizes_of"], r["runtime"]): r["median_us"] for r in result["rows"]}
+    kinds = ("set", "doStep", "get", "step")
+    lines = [f"`{path.relative_to(ROOT).as_posix()}`: {result['date'][:10]}, median of {result['repeats']} fresh "
+             f"interpreters per row, {result['calls']} calls per pass; load average "
+             f"{result['load_average_before'][0]:.1f} before, {result['load_average_after'][0]:.1f} after "
+             f"({result['cpus']} cores, shared).", "",
+             "| FMU | runtime | " + " | ".join(f"{k} [us]" for k in kinds) + " | step: fascdf / pythonfmu |",
+             "|---|---|" + "---|" * (len(kinds) + 1)]
+    for (fmu, sizes_of, runtime), median in rows.items():
+        label = f"BenchNull, {sizes_of}'s sizes" if fmu == "BenchNull" else fmu
+        ratio = ""
+        if runtime == "fascdf":
+            ratio = f"{median['step'] / rows[(fmu, sizes_of, 'pythonfmu')]['step']:.2f}"
+        lines.append(f"| {label} | {runtime} | " + " | ".join(f"{median[k]:.2f}" for k in kinds) + f" | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "results-indexes": results_indexes,
     "results-compare": results_compare,
@@ -128,6 +150,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "results-no-d2": results_no_d2,
     "results-d1-windows": results_d1_windows,
     "results-alpha": results_alpha,
+    "runtime-calls": runtime_calls,
 }
 
 
