@@ -40,12 +40,19 @@ void slave_drain_logs(Slave *slave) {
         if (n < 0) py.PyErr_Clear();
         return;
     }
+    /* take the messages out first: formatting them runs Python code, which may log again */
+    PyObject *messages = py.PySequence_Tuple(slave->log_queue);
+    if (!messages || py.PyList_SetSlice(slave->log_queue, 0, n, NULL) != 0) {
+        python_release(messages);
+        py.PyErr_Clear();
+        return;
+    }
     for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *message = py.PyList_GetItem(slave->log_queue, i); /* borrowed */
-        PyObject *status = message ? py.PyObject_GetAttrString(message, "status") : NULL;
-        PyObject *category = message ? py.PyObject_GetAttrString(message, "category") : NULL;
-        PyObject *text = message ? py.PyObject_GetAttrString(message, "msg") : NULL;
-        PyObject *category_text = category ? py.PyObject_Str(category) : NULL;
+        PyObject *message = py.PyTuple_GetItem(messages, i); /* borrowed */
+        PyObject *status = py.PyObject_GetAttrString(message, "status");
+        PyObject *category = py.PyObject_GetAttrString(message, "category");
+        PyObject *text = py.PyObject_GetAttrString(message, "msg");
+        PyObject *category_text = category && category != py.none ? py.PyObject_Str(category) : NULL;
         PyObject *text_text = text ? py.PyObject_Str(text) : NULL;
         long level = status ? py.PyLong_AsLong(status) : 0;
         py.PyErr_Clear();
@@ -59,7 +66,7 @@ void slave_drain_logs(Slave *slave) {
         python_release(category_text);
         python_release(text_text);
     }
-    if (py.PyList_SetSlice(slave->log_queue, 0, n, NULL) != 0) py.PyErr_Clear();
+    python_release(messages);
 }
 
 PyObject *slave_call(Slave *slave, const char *function, const char *method, PyObject *args) {
