@@ -104,6 +104,10 @@ class RigLink:
     def name(self) -> str:
         return f"rig {self.host}:{self.port} ({self.mode})"
 
+    @property
+    def is_open(self) -> bool:
+        return self.sock is not None
+
     # -- socket -----------------------------------------------------------------------------
     def open(self) -> None:
         family, kind, proto, _, address = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)[0]
@@ -388,7 +392,7 @@ class RigLink:
             deadline = start + wait
             resend = start + self.reply_timeout
             while True:
-                for datagram, now in self._read():
+                for datagram, _ in self._read():
                     if datagram.kind == p.STOP_ACK and datagram.ack == self.command_sequence:
                         return True
                     if datagram.kind == p.STATE:     # in flight when we stopped: not usable
