@@ -190,9 +190,11 @@ def external_cluster(sweep_dir: Path, tmp_path_factory: pytest.TempPathFactory):
         log = open(folder / "scheduler.log", "w")
         logs.append(log)
         processes.append(subprocess.Popen(
-            ["dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(scheduler_file)], cwd=folder, env=env, stdout=log, stderr=subprocess.STDOUT,
-            start_new_session=True))
+            # this interpreter's dask (a `dask` on PATH may belong to another environment and
+            # run another checkout's fascdf on the worker)
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+             "--no-dashboard", "--scheduler-file", str(scheduler_file)], cwd=folder, env=env, stdout=log,
+            stderr=subprocess.STDOUT, start_new_session=True))
         deadline = time.monotonic() + 60
         while not (scheduler_file.is_file() and scheduler_file.stat().st_size):
             assert processes[0].poll() is None, (folder / "scheduler.log").read_text()
@@ -203,7 +205,8 @@ def external_cluster(sweep_dir: Path, tmp_path_factory: pytest.TempPathFactory):
         log = open(folder / "worker.log", "w")
         logs.append(log)
         processes.append(subprocess.Popen(
-            ["dask", "worker", address, "--nthreads", "1", "--nworkers", "1", "--host", "127.0.0.1",
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--nworkers", "1",
+             "--host", "127.0.0.1",
              "--no-dashboard"], cwd=folder, env=env, stdout=log, stderr=subprocess.STDOUT,
             start_new_session=True))
         from distributed import Client
