@@ -217,6 +217,27 @@ def rig_links_advice() -> str:
     ]
     return "\n".join(lines) + "\n"
 
+# -- fascdf's FMU runtime (docs/performance.md) --------------------------------------------------
+def runtime_calls() -> str:
+    """The newest benchmarks/results/runtime_calls-<date>.json (benchmarks/runtime_calls.py)."""
+    name, result = newest("runtime_calls-*.json")
+    rows = {(r["fmu"], r["sizes_of"], r["runtime"]): r["median_us"] for r in result["rows"]}
+    kinds = ("set", "doStep", "get", "step")
+    lines = [f"From [`{name}`](../{name}) ({result['date'][:10]}, median of {result['repeats']} fresh "
+             f"interpreters per row, {result['calls']} calls per pass; load average "
+             f"{result['load_average_before'][0]:.1f} before, {result['load_average_after'][0]:.1f} after "
+             f"({result['cpus']} cores, shared)):", "",
+             "| FMU | runtime | " + " | ".join(f"{k} [us]" for k in kinds) + " | step: fascdf / pythonfmu |",
+             "|---|---|" + "---|" * (len(kinds) + 1)]
+    for (fmu, sizes_of, runtime), median in rows.items():
+        label = f"BenchNull, {sizes_of}'s sizes" if fmu == "BenchNull" else fmu
+        ratio = ""
+        if runtime == "fascdf":
+            ratio = f"{median['step'] / rows[(fmu, sizes_of, 'pythonfmu')]['step']:.2f}"
+        lines.append(f"| {label} | {runtime} | " + " | ".join(f"{median[k]:.2f}" for k in kinds) + f" | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
     "bench-table": bench_table,
     "bench-profile": bench_profile,
@@ -228,6 +249,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "results-alpha": results_alpha,
     "rig-links-table": rig_links_table,
     "rig-links-advice": rig_links_advice,
+    "runtime-calls": runtime_calls,
 }
 
 

@@ -36,6 +36,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
+from fascdf_common.native_step import NativeStepMixin
+
 
 class ParameterError(ValueError):
     """A parameter value the block cannot run with; the message names it and the fix."""
@@ -173,7 +175,7 @@ def model_structure(specs: Mapping[str, VariableSpec], output_dependencies: Mapp
     return outputs, initial
 
 
-class BlockBehaviour:
+class BlockBehaviour(NativeStepMixin):
     """The lifecycle every fascdf block has, in FMI 2 and FMI 3 alike.
 
     A block subclass defines `variables()` (its VariableSpecs), `init_state()` (its own

@@ -59,22 +59,29 @@ def command_build(args: argparse.Namespace) -> int:
                             "no default FMU folder", f"pass --out DIR (and set {FMU_DIR_VARIABLE}=DIR for {{fmus}}/)")
         out = base / "fmi3" if args.fmi == 3 else base
     check_output_folder(out, "--out")
-    if args.fmi == 3:
-        from fascdf.tools.build.pythonfmu3 import build_all_fmi3
+    from fascdf.tools.build.runtime import RuntimeBuildError
 
-        paths = build_all_fmi3(out)
-    else:
-        from fascdf.tools.build.pythonfmu2 import build_all
+    try:
+        if args.fmi == 3:
+            from fascdf.tools.build.pythonfmu3 import build_all_fmi3
 
-        paths = build_all(out)
-        if not args.no_c:
-            from fascdf.tools.build.compiled import build_c_plant
+            paths = build_all_fmi3(out, runtime=args.runtime)
+        else:
+            from fascdf.tools.build.pythonfmu2 import build_all
 
-            try:
-                paths.append(build_c_plant(out))
-            except RuntimeError as error:
-                raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
-                                "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
+            paths = build_all(out, runtime=args.runtime)
+    except RuntimeBuildError as error:
+        raise UserError("fascdf build", "--runtime fascdf", " ".join(str(error).split())[:300],
+                        "install a C compiler (cc) or point $CC at one, or pass --runtime pythonfmu to keep "
+                        "pythonfmu's own binary") from None
+    if args.fmi != 3 and not args.no_c:
+        from fascdf.tools.build.compiled import build_c_plant
+
+        try:
+            paths.append(build_c_plant(out))
+        except RuntimeError as error:
+            raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
+                            "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
     return 0
@@ -159,6 +166,9 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
                             "FASCDF_FMU_DIR if set)")
     build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
     build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
+    build.add_argument("--runtime", choices=("fascdf", "pythonfmu"), default="fascdf",
+                       help="native library of the Python FMUs: fascdf's own (c/pythonfmu_runtime, default) or "
+                            "the one pythonfmu ships")
     build.set_defaults(func=command_build)
 
     run = sub.add_parser("run", help="run a scenario (.toml or .ssp): signals, indexes, figures")
