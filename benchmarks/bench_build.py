@@ -138,7 +138,10 @@ def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
     """A do-nothing pythonfmu FMU with our glue (3 inputs, 8 outputs); returns (fmu, script)."""
     from pythonfmu.builder import FmuBuilder
 
+    from fascdf.files import atomic_write
+    from fascdf.tools.build.archive import archive_entries, zip_bytes
     from fascdf.tools.build.blocks import COMMON_PACKAGE
+    from fascdf.tools.build.runtime import DEFAULT_RUNTIME, put_runtime
 
     scripts = work / "trivial"
     scripts.mkdir(parents=True, exist_ok=True)
@@ -146,4 +149,6 @@ def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
     script.write_text(TRIVIAL_SLAVE)
     fmu = Path(FmuBuilder.build_FMU(script, dest=work, project_files=[COMMON_PACKAGE]))
     sys.modules.pop("bench_null_slave", None)
+    # the binary the blocks carry (fascdf build's default), so "FMI call overhead" is what they pay
+    atomic_write(fmu, zip_bytes(put_runtime(archive_entries(fmu), 2, DEFAULT_RUNTIME)))
     return fmu, script

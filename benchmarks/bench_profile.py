@@ -41,7 +41,6 @@ def _timed(function: Callable[[], None], prepare: Callable[[], Any] | None = Non
 def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
     """Block numerics and the slave wrappers, both in Python without FMI, over the inputs
     the blocks see in the real run (collected from the monolithic loop)."""
-    from fascdf_common.fmi2_slave import BlockSlave
 
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step)
     h, n = system.step, system.steps
@@ -85,7 +84,8 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
     out["observer_core"] = _timed(observer_loop, fresh_cores) - loop2
     out["controller_core"] = _timed(controller_loop, fresh_cores) - loop4
 
-    # the slave classes, instantiated in Python: set_real + do_step + get_real as pythonfmu calls them
+    # the slave classes, instantiated in Python and stepped as fascdf's runtime steps them (its
+    # fast path, fascdf_common/native_step.py): inputs into the value dict, do_step, outputs out
     def fresh_slaves() -> None:
         _, _, _, slaves = make_cores(system, h)
         for name, slave in slaves.items():
@@ -94,10 +94,6 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
                 slave.values["y"], slave.values["u"] = ys[0], us[0]
             slave.exit_initialization_mode()
         holder["slaves"] = slaves
-
-    def vrs(slave: BlockSlave, names: list[str]) -> list[int]:
-        by_name = {v.name: v.value_reference for v in slave.vars.values()}
-        return [by_name[n] for n in names]
 
     # what the master exchanges with each block per step: its connected inputs (in the
     # schedule's order) and every output (all are recorded)
@@ -115,12 +111,12 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
         def run() -> None:
             slave = holder["slaves"][name]
             in_names, out_names = order[name]
-            in_vrs, out_vrs = vrs(slave, in_names), vrs(slave, out_names)
-            set_real, do_step, get_real = slave.set_real, slave.do_step, slave.get_real
+            store, do_step = slave.values, slave.do_step
             for t, v in zip(ts, values):
-                set_real(in_vrs, v)
+                for key, value in zip(in_names, v):
+                    store[key] = value
                 do_step(t, h)
-                get_real(out_vrs)
+                [store[key] for key in out_names]
         return run
 
     loop_s = _timed(empty_slave)
@@ -143,13 +139,12 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
     null = module.BenchNull(instance_name="null")
     null.enter_initialization_mode()
     null.exit_initialization_mode()
-    by_name = {v.name: v.value_reference for v in null.vars.values()}
     for name in ("plant", "observer", "controller"):
         n_in, n_out = len(order[name][0]), len(order[name][1])
-        in_vrs = [by_name[f"i{k}"] for k in range(1, n_in + 1)]
-        out_vrs = [by_name[f"o{k}"] for k in range(1, n_out + 1)]
+        in_names = [f"i{k}" for k in range(1, n_in + 1)]
+        out_names = [f"o{k}" for k in range(1, n_out + 1)]
         values = [[0.5] * n_in for _ in range(n)]
-        out[f"trivial_python_{name}"] = _timed(_python_round_trips(null, in_vrs, out_vrs, ts, values, h)) - loop_s
+        out[f"trivial_python_{name}"] = _timed(_python_round_trips(null, in_names, out_names, ts, values, h)) - loop_s
     per_step = {k: v / n * 1e6 for k, v in out.items()}
     variables = {name: len(holder["slaves"][name].specs) for name in order}
     return {"wall_s": sum(out.values()), "steps": n, "simulated_s": n * h, "per_step_us": per_step,
@@ -157,15 +152,17 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
             "declared_variables": variables, "error": None}
 
 
-def _python_round_trips(slave: Any, in_vrs: list[int], out_vrs: list[int], ts: list[float],
+def _python_round_trips(slave: Any, in_names: list[str], out_names: list[str], ts: list[float],
                         values: list[list[float]], h: float) -> Callable[[], None]:
-    """set_real + do_step + get_real on a slave in Python, as pythonfmu calls them, every step."""
+    """A slave's Python side of a step as fascdf's runtime runs it: inputs into the value
+    dict, do_step, outputs out of it."""
     def loop() -> None:
-        set_real, do_step, get_real = slave.set_real, slave.do_step, slave.get_real
+        store, do_step = slave.values, slave.do_step
         for t, v in zip(ts, values):
-            set_real(in_vrs, v)
+            for key, value in zip(in_names, v):
+                store[key] = value
             do_step(t, h)
-            get_real(out_vrs)
+            [store[key] for key in out_names]
     return loop
 
 

@@ -173,11 +173,12 @@ def profile(fmu_dir: Path, work: Path, stop_time: float, repeats: int) -> dict[s
     for name in ("plant", "observer", "controller"):
         parts.append((f"{name}: numerical core ({core_call[name]})", p[f"{name}_core"]))
     for name in ("plant", "observer", "controller"):
-        parts.append((f"{name}: slave wrapper (set_real + do_step + get_real in Python, minus the core)",
+        parts.append((f"{name}: slave wrapper (do_step, inputs and outputs in its value dict, as fascdf's runtime "
+                      f"steps it, minus the core)",
                       p[f"{name}_slave"] - p[f"{name}_core"]))
     for name in ("plant", "observer", "controller"):
-        parts.append((f"{name}: FMI call overhead (ctypes + pythonfmu: fmi2SetReal, fmi2DoStep, fmi2GetReal "
-                      f"on a do-nothing FMU, minus its Python side)",
+        parts.append((f"{name}: FMI call overhead (ctypes + fascdf's runtime: fmi2SetReal, fmi2DoStep, "
+                      f"fmi2GetReal on a do-nothing FMU, minus its Python side)",
                       p[f"trivial_fmi_{name}"] - p[f"trivial_python_{name}"]))
     parts.append(("master: own loop (buffers, finiteness check, schedule), FMUs stubbed, no recording",
                   p["stub_record_never"]))
