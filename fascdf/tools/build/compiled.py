@@ -1,21 +1,27 @@
-"""Build ManipulatorC.fmu: the manipulator plant as a compiled, Python-free FMI 2.0 CS FMU.
+"""Build the compiled, Python-free blocks: ManipulatorC, CdfObserverC, FasControllerC (FMI 2 or 3).
 
-The C sources live in plant_c/ (see plant_c/README.md). `build_c_plant(out_dir)`:
+The C sources live in c/ (see c/README.md): the FMI layer written once (c/fmu/), the
+pieces the blocks share (c/common/) and one folder per block. `build_compiled(block,
+out_dir, fmi_version)`:
 
-1. derives a fixed GUID from the sources and compiler flags (uuid5 of a SHA-256 digest),
-   and writes it to a generated header, manipulator_guid.h;
-2. compiles plant_c/*.c with the system C compiler ($CC, else `cc`) into a shared
-   library, in a temporary directory;
-3. compiles and runs the host tool plant_c/tools/gen_model_description.c, which prints
-   modelDescription.xml from the same variable table the library is built from;
-4. zips modelDescription.xml, binaries/linux64/ManipulatorC.so and sources/ (every C
-   source and header, plus sources/buildDescription.xml per FMI 2.0.4) with sorted
-   entries and fixed timestamps, and writes the archive atomically.
+1. gathers the FMU's sources into one flat folder (the FMI headers of that version, the
+   FMI layer, the shared pieces the block uses, the block's folder) plus a generated
+   header fmu_token.h holding the GUID (FMI 2) / instantiationToken (FMI 3): a uuid5 of a
+   SHA-256 digest over every shipped source, the generator and the compiler flags;
+2. compiles them with the system C compiler ($CC, else `cc`) into a shared library, in a
+   temporary directory;
+3. compiles and runs the host tool c/fmu/tools/gen_model_description.c with the block's
+   variable table, which prints modelDescription.xml from the same table the library is
+   built from (FMI 2 lists the sources under CoSimulation/SourceFiles);
+4. zips modelDescription.xml, the binary and sources/ (every shipped file plus
+   sources/buildDescription.xml) with sorted entries and fixed timestamps, and writes the
+   archive atomically.
 
-Builds are byte-reproducible (same sources and compiler -> same FMU bytes). The FMU needs
-neither Python nor any library beyond libc and libm at run time.
+Builds are byte-reproducible (same sources and compiler -> same FMU bytes), and compiling
+sources/ as buildDescription.xml says gives the shipped binary byte for byte. The FMUs
+need neither Python nor any library beyond libc and libm at run time.
 
-Command line: python -m fascdf.tools.build.compiled --out DIR
+Command line: python -m fascdf.tools.build.compiled [--out DIR] [--fmi 2|3]
 """
 from __future__ import annotations
 
@@ -29,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -36,16 +43,21 @@ from fascdf.files import atomic_write
 from fascdf.tools.build.archive import zip_bytes
 from fascdf.tools.build.blocks import PROJECT_ROOT
 
-C_SOURCE_DIR = PROJECT_ROOT / "c" / "manipulator_legacy"
-FMI2_HEADERS = PROJECT_ROOT / "c" / "include" / "fmi2"
-GENERATOR = Path("tools") / "gen_model_description.c"  # relative to C_SOURCE_DIR
-MODEL_IDENTIFIER = "ManipulatorC"
-GUID_HEADER = "manipulator_guid.h"
-PLATFORM = "linux64"
+C_ROOT = PROJECT_ROOT / "c"
+FMU_LAYER_DIR = C_ROOT / "fmu"
+COMMON_DIR = C_ROOT / "common"
+GENERATOR = FMU_LAYER_DIR / "tools" / "gen_model_description.c"
+TOKEN_HEADER = "fmu_token.h"
+FMI_VERSIONS = (2, 3)
+#: binaries/<platform>/ of each FMI version (x86-64 Linux only).
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+#: The FMI layer: shared by both versions, and each version's own files.
+LAYER_FILES = ("fmu_instance.c", "fmu_layer.h", "fmu_model.h", "fmu_table.h", "fmu_text.c", "fmu_text.h")
+VERSION_LAYER_FILES = {2: ("fmi2_cs.c",), 3: ("fmi3_cs.c", "fmi3_layer.h", "fmi3_unsupported.c")}
 
 #: Flags of the FMU's shared library. Beyond the required set: -ffp-contract=off keeps
 #: the compiler from fusing a*b+c into an FMA (which would change rounding relative to
-#: the Python core on FMA hardware); -fvisibility=hidden exports only the fmi2 functions.
+#: the Python cores on FMA hardware); -fvisibility=hidden exports only the fmi functions.
 LIBRARY_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror",
                  "-ffp-contract=off", "-fvisibility=hidden")
 LIBRARY_LIBS = ("-lm",)
@@ -54,34 +66,79 @@ GENERATOR_FLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror")
 COMPILE_TIMEOUT = 300
 
 
-def library_sources() -> list[Path]:
-    """The C sources compiled into the FMU's library (plant_c/*.c), sorted."""
-    return sorted(C_SOURCE_DIR.glob("*.c"))
+@dataclass(frozen=True)
+class CompiledBlock:
+    """A block in c/: its folder, the c/common files it uses and its pythonfmu twin."""
+
+    model_identifier: str
+    folder: str
+    common: tuple[str, ...]
+    twin: str
+
+    @property
+    def source_dir(self) -> Path:
+        return C_ROOT / self.folder
 
 
-def library_headers() -> list[Path]:
-    return sorted([*C_SOURCE_DIR.glob("*.h"), *FMI2_HEADERS.glob("*.h")])
+_PHYSICS = ("manipulator_interface.h", "manipulator_parameters.c", "manipulator_parameters.h")
+_LINALG = ("linalg.c", "linalg.h")
+
+COMPILED_BLOCKS: tuple[CompiledBlock, ...] = (
+    CompiledBlock("ManipulatorC", "manipulator", _PHYSICS + _LINALG, "Manipulator"),
+    CompiledBlock("CdfObserverC", "cdf_observer", _PHYSICS + _LINALG, "CdfObserver"),
+    CompiledBlock("FasControllerC", "fas_controller", _PHYSICS, "FasController"),
+)
 
 
-def generator_source() -> Path:
-    return C_SOURCE_DIR / GENERATOR
+def block_named(model_identifier: str) -> CompiledBlock:
+    for block in COMPILED_BLOCKS:
+        if block.model_identifier == model_identifier:
+            return block
+    raise KeyError(model_identifier)
 
 
-def source_digest() -> str:
-    """SHA-256 over the C sources, headers, generator and compiler flags, in a fixed order."""
-    digest = hashlib.sha256()
-    for path in [*library_sources(), *library_headers(), generator_source()]:
-        digest.update(path.name.encode())
+def _check_version(fmi_version: int) -> None:
+    if fmi_version not in FMI_VERSIONS:
+        raise ValueError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
+
+
+def shipped_sources(block: CompiledBlock, fmi_version: int) -> dict[str, Path]:
+    """Every file the FMU's sources/ carries (but the generated token header), by name."""
+    _check_version(fmi_version)
+    files: dict[str, Path] = {}
+    headers = C_ROOT / "include" / f"fmi{fmi_version}"
+    candidates = [*sorted(headers.glob("*.h")),
+                  *(FMU_LAYER_DIR / name for name in (*LAYER_FILES, *VERSION_LAYER_FILES[fmi_version])),
+                  *(COMMON_DIR / name for name in block.common),
+                  *sorted([*block.source_dir.glob("*.c"), *block.source_dir.glob("*.h")])]
+    for path in candidates:
+        if path.name in files:
+            raise RuntimeError(f"two sources named {path.name}: {files[path.name]} and {path}")
+        files[path.name] = path
+    return dict(sorted(files.items()))
+
+
+def library_sources(block: CompiledBlock, fmi_version: int) -> list[str]:
+    """The C files compiled into the FMU's library, sorted (what buildDescription.xml lists)."""
+    return [name for name in shipped_sources(block, fmi_version) if name.endswith(".c")]
+
+
+def source_digest(block: CompiledBlock, fmi_version: int) -> str:
+    """SHA-256 over the shipped sources, the generator and the compiler flags, in a fixed order."""
+    digest = hashlib.sha256(f"{block.model_identifier}\0fmi{fmi_version}\0".encode())
+    for name, path in [*shipped_sources(block, fmi_version).items(), (GENERATOR.name, GENERATOR)]:
+        digest.update(name.encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())
         digest.update(b"\0")
-    digest.update(" ".join(LIBRARY_FLAGS + LIBRARY_LIBS).encode())
+    digest.update(" ".join(LIBRARY_FLAGS + LIBRARY_LIBS + GENERATOR_FLAGS).encode())
     return digest.hexdigest()
 
 
-def model_guid() -> str:
-    """The FMU's GUID: fixed for given sources, so builds are reproducible."""
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"fascdf:{MODEL_IDENTIFIER}:{source_digest()}"))
+def model_token(block: CompiledBlock, fmi_version: int) -> str:
+    """The GUID (FMI 2) / instantiationToken (FMI 3): fixed for given sources, so builds are reproducible."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL,
+                          f"fascdf:{block.model_identifier}:fmi{fmi_version}:{source_digest(block, fmi_version)}"))
 
 
 def find_compiler() -> list[str]:
@@ -96,8 +153,8 @@ def find_compiler() -> list[str]:
 
 def _check_platform() -> None:
     if not (sys.platform.startswith("linux") and platform.machine().lower() in ("x86_64", "amd64")):
-        raise RuntimeError(f"build_c_plant builds {PLATFORM} binaries only (x86-64 Linux); "
-                           f"this is {sys.platform} on {platform.machine()}")
+        raise RuntimeError("the compiled blocks are built for x86-64 Linux only; "
+                           f"this is {sys.platform} on {platform.machine()} (compile the source FMU by hand)")
 
 
 def _run(command: list[str], cwd: Path, what: str) -> subprocess.CompletedProcess[bytes]:
@@ -113,15 +170,16 @@ def _run(command: list[str], cwd: Path, what: str) -> subprocess.CompletedProces
     return result
 
 
-def build_description(sources: list[str]) -> bytes:
-    """sources/buildDescription.xml (FMI 2.0.4 uses the FMI 3.0 format)."""
+def build_description(block: CompiledBlock, sources: list[str]) -> bytes:
+    """sources/buildDescription.xml (the FMI 3.0 format, which FMI 2.0.4 adopts)."""
+    options = " ".join(flag for flag in LIBRARY_FLAGS if flag not in ("-shared", "-fPIC", "-Wall", "-Wextra",
+                                                                       "-Werror"))
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         '<fmiBuildDescription fmiVersion="3.0">',
-        f'\t<BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}" description="One shared library '
-        'from all sources; -ffp-contract=off keeps round-off identical to the reference">',
-        '\t\t<SourceFileSet language="C99" compilerOptions="-O2 -std=c99 -ffp-contract=off '
-        '-fvisibility=hidden">',
+        f'\t<BuildConfiguration modelIdentifier="{block.model_identifier}" description="One shared library '
+        'from all sources; -ffp-contract=off keeps round-off identical to the pythonfmu block">',
+        f'\t\t<SourceFileSet language="C99" compilerOptions="{options}">',
         *(f'\t\t\t<SourceFile name="{name}"/>' for name in sources),
         '\t\t</SourceFileSet>',
         '\t\t<Library name="m"/>',
@@ -131,71 +189,86 @@ def build_description(sources: list[str]) -> bytes:
     return ("\n".join(lines) + "\n").encode()
 
 
-def build_c_plant(out_dir: Path) -> Path:
-    """Build out_dir/ManipulatorC.fmu from plant_c/ and return its path.
+def token_header(block: CompiledBlock, fmi_version: int) -> bytes:
+    what = "GUID" if fmi_version == 2 else "instantiationToken"
+    return (
+        f"/* Generated by fascdf/tools/build/compiled.py: the {what} of this build of {block.model_identifier}\n"
+        "   (FMI " f"{fmi_version}), derived from a SHA-256 digest of the sources and compiler flags. Do not edit. */\n"
+        "#ifndef FASCDF_FMU_TOKEN_H\n#define FASCDF_FMU_TOKEN_H\n"
+        f'#define FMU_TOKEN "{model_token(block, fmi_version)}"\n#endif\n'
+    ).encode()
+
+
+def build_compiled(block: CompiledBlock, out_dir: Path, fmi_version: int = 2) -> Path:
+    """Build out_dir/<model_identifier>.fmu (FMI 2 or 3 Co-Simulation) and return its path.
 
     Raises RuntimeError (with the compiler's stderr) if no C compiler is found or a
-    compilation fails.
+    compilation fails; the previous FMU, if any, is left untouched.
     """
+    _check_version(fmi_version)
     _check_platform()
     compiler = find_compiler()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
-    sources = [p.name for p in library_sources()]
-    guid = model_guid()
-    guid_header = (
-        "/* Generated by fascdf/build_c.py: the GUID of this build of ManipulatorC, derived from\n"
-        "   a SHA-256 digest of the sources and compiler flags. Do not edit. */\n"
-        "#ifndef MANIPULATORC_GUID_H\n#define MANIPULATORC_GUID_H\n"
-        f'#define MC_GUID "{guid}"\n#endif\n'
-    ).encode()
+    target = out_dir / f"{block.model_identifier}.fmu"
+    shipped = {name: path.read_bytes() for name, path in shipped_sources(block, fmi_version).items()}
+    shipped[TOKEN_HEADER] = token_header(block, fmi_version)
+    sources = sorted(name for name in shipped if name.endswith(".c"))
+    library = f"{block.model_identifier}.so"
 
     with tempfile.TemporaryDirectory(prefix="fascdf_build_c_") as staging_name:
         staging = Path(staging_name)
         source_dir = staging / "sources"  # the same relative layout in every build
         source_dir.mkdir()
-        shipped: dict[str, bytes] = {}
-        for path in [*library_sources(), *library_headers()]:
-            shipped[path.name] = path.read_bytes()
-        shipped[GUID_HEADER] = guid_header
         for name, data in shipped.items():
             (source_dir / name).write_bytes(data)
-        (staging / "tools").mkdir()
-        (staging / GENERATOR).write_bytes(generator_source().read_bytes())
-
-        library = f"{MODEL_IDENTIFIER}.so"
+        (staging / GENERATOR.name).write_bytes(GENERATOR.read_bytes())
         _run([*compiler, *LIBRARY_FLAGS, *sources, "-o", f"../{library}", *LIBRARY_LIBS],
-             source_dir, f"compiling {library}")
-        _run([*compiler, *GENERATOR_FLAGS, "-I.", f"../{GENERATOR.as_posix()}", "model_variables.c",
-              "-o", "../gen_model_description"], source_dir, "compiling the modelDescription.xml generator")
-        model_description = _run([str(staging / "gen_model_description"), *sources], source_dir,
+             source_dir, f"compiling {library} (FMI {fmi_version})")
+        _run([*compiler, *GENERATOR_FLAGS, "-I.", f"../{GENERATOR.name}", "fmu_text.c", "variables.c",
+              "-o", "../gen_model_description", *LIBRARY_LIBS], source_dir,
+             "compiling the modelDescription.xml generator")
+        arguments = [str(fmi_version), *sources] if fmi_version == 2 else [str(fmi_version)]
+        model_description = _run([str(staging / "gen_model_description"), *arguments], source_dir,
                                  "generating modelDescription.xml").stdout
         try:
             ElementTree.fromstring(model_description)
         except ElementTree.ParseError as error:
             raise RuntimeError(f"generated modelDescription.xml is not well-formed: {error}") from None
-
         entries = {
             "modelDescription.xml": model_description,
-            f"binaries/{PLATFORM}/{library}": (staging / library).read_bytes(),
-            "sources/buildDescription.xml": build_description(sources),
+            f"binaries/{PLATFORM[fmi_version]}/{library}": (staging / library).read_bytes(),
+            "sources/buildDescription.xml": build_description(block, sources),
             **{f"sources/{name}": data for name, data in shipped.items()},
         }
     atomic_write(target, zip_bytes(entries))
     return target
 
 
+def build_all_compiled(out_dir: Path, fmi_version: int = 2) -> list[Path]:
+    """ManipulatorC.fmu, CdfObserverC.fmu, FasControllerC.fmu into out_dir."""
+    return [build_compiled(block, Path(out_dir), fmi_version) for block in COMPILED_BLOCKS]
+
+
+def build_c_plant(out_dir: Path) -> Path:
+    """out_dir/ManipulatorC.fmu (FMI 2): the compiled plant alone."""
+    return build_compiled(block_named("ManipulatorC"), Path(out_dir), 2)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fascdf.tools.build.compiled", description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=PROJECT_ROOT / "fmus", help="output folder (default: fmus/)")
+    parser = argparse.ArgumentParser(prog="python -m fascdf.tools.build.compiled",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default fmus/, or fmus/fmi3/)")
+    parser.add_argument("--fmi", type=int, choices=FMI_VERSIONS, default=2, help="FMI version (default 2)")
     args = parser.parse_args(argv)
+    out = args.out or (PROJECT_ROOT / "fmus" / ("fmi3" if args.fmi == 3 else ""))
     try:
-        path = build_c_plant(args.out)
+        paths = build_all_compiled(out, args.fmi)
     except RuntimeError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    print(f"built {path}")
+    for path in paths:
+        print(f"built {path}")
     return 0
 
 

@@ -13,9 +13,10 @@
 #ifndef MANIPULATORC_CORE_H
 #define MANIPULATORC_CORE_H
 
-#include <stddef.h>
-
-#include "model_variables.h" /* MC_Q_MAX */
+#include "fmu_text.h"
+#include "linalg.h"
+#include "manipulator_interface.h" /* Q_MAX */
+#include "manipulator_parameters.h"
 
 typedef enum { MC_D2_TRIANGLE, MC_D2_SQUARE, MC_D2_SINE, MC_D2_NONE } mc_d2_shape;
 
@@ -32,30 +33,24 @@ typedef struct {
 
 /* The parameters of the plant, exactly the FMI parameters of the FMU. */
 typedef struct {
-    double a, sigma, M, g, l;
+    mp_physical physical;
     double y0, y_dot0;
     int q;
-    double W[MC_Q_MAX][MC_Q_MAX]; /* leading q x q block used */
-    double S[MC_Q_MAX];
-    double mu0[MC_Q_MAX];
+    double W[Q_MAX][Q_MAX]; /* leading q x q block used */
+    double S[Q_MAX];
+    double mu0[Q_MAX];
     const char *d2_shape;
     double d2_amplitude, d2_frequency;
     double max_substep;
 } mc_parameters;
 
-/* A q x q matrix (q <= MC_Q_MAX) in the leading block; a struct so that it can be passed
-   as const without the pre-C23 qualifier trouble of 2-D array parameters. */
-typedef struct {
-    double a[MC_Q_MAX][MC_Q_MAX];
-} mc_matrix;
-
 /* expm(W dt) and the rows S expm(W dt/2), S expm(W dt), for one sub-step length. */
 typedef struct {
     int valid;
     double dt;
-    mc_matrix full;
-    double s_half[MC_Q_MAX];
-    double s_full[MC_Q_MAX];
+    double full[Q_MAX][Q_MAX];
+    double s_half[Q_MAX];
+    double s_full[Q_MAX];
 } mc_propagator;
 
 /* A few sub-step lengths are cached (variable communication steps cycle through them). */
@@ -63,26 +58,24 @@ typedef struct {
 
 typedef struct {
     int q;
-    double W[MC_Q_MAX][MC_Q_MAX];
-    double S[MC_Q_MAX];
+    double W[Q_MAX][Q_MAX];
+    double S[Q_MAX];
     double inv_a, kd, kg; /* 1/a, sigma/a, M g l/a */
     mc_d2 d2;
     double max_substep;
-    double y, y_dot, mu[MC_Q_MAX];
+    double y, y_dot, mu[Q_MAX];
     double time;
     mc_propagator cache[MC_PROPAGATOR_CACHE_SIZE];
     int cache_next; /* round-robin replacement */
+    la_workspace work;
 } mc_plant;
 
 /* Status of mc_plant_advance. */
 typedef enum { MC_ADVANCE_OK, MC_ADVANCE_BAD_STEP, MC_ADVANCE_TOO_MANY_SUBSTEPS } mc_advance_status;
 
-/*
- * Check every parameter. Writes "; "-separated messages that name the offending
- * parameters into msg (always NUL-terminated, truncated to size) and returns how many
- * problems were found (0: the parameters are valid).
- */
-int mc_check_parameters(const mc_parameters *p, char *msg, size_t size);
+/* Check every parameter; one message per broken rule, naming the parameter. Returns the
+   number of problems (0: valid). */
+int mc_check_parameters(const mc_parameters *p, fmu_problems *problems);
 
 /* Set up the plant from checked parameters at start_time. */
 void mc_plant_init(mc_plant *plant, const mc_parameters *p, double start_time);
@@ -96,15 +89,5 @@ double mc_d2_value(const mc_d2 *d2, double t);
 
 /* Shape name -> shape; returns 0 on success, -1 for an unknown name. */
 int mc_parse_d2_shape(const char *name, mc_d2_shape *shape);
-
-/*
- * Matrix exponential of the leading n x n block of A (n <= MC_Q_MAX) into E, accurate to
- * (nearly always correctly rounded) double precision: scaling and squaring with a Taylor
- * series, evaluated in long double. Non-finite input gives NaN entries.
- */
-void mc_expm(int n, const mc_matrix *A, mc_matrix *E);
-
-/* Shortest "%.*g" text of x that reads back as x ("0.03", "-1", "nan", "inf"). */
-void mc_format_double(double x, char *buffer, size_t size);
 
 #endif

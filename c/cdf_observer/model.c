@@ -1,0 +1,129 @@
+/*
+ * model.c - CdfObserverC on the shared FMI layer: the hooks of ../fmu/fmu_model.h around
+ * observer_core.c (the behaviour of observer_fmu/cdf_observer_slave.py).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "config.h"
+#include "fmu_model.h"
+#include "fmu_text.h"
+#include "observer_core.h"
+
+static void read_parameters(fmu_instance *c, ob_parameters *p)
+{
+    const double *W = fmu_reals(c, V_W), *S = fmu_reals(c, V_S);
+    int i, j;
+    p->alpha = *fmu_reals(c, V_alpha);
+    p->physical.a = *fmu_reals(c, V_a);
+    p->physical.sigma = *fmu_reals(c, V_sigma);
+    p->physical.M = *fmu_reals(c, V_M);
+    p->physical.g = *fmu_reals(c, V_g);
+    p->physical.l = *fmu_reals(c, V_l);
+    p->q = fmu_integer(c, V_q);
+    for (i = 0; i < Q_MAX; ++i) {
+        for (j = 0; j < Q_MAX; ++j) {
+            p->W[i][j] = W[i * Q_MAX + j];
+        }
+        p->S[i] = S[i];
+    }
+    p->input_hold = fmu_string(c, V_input_hold);
+}
+
+/* L[k] = the gain, 0 beyond m + q. */
+static void publish_gain(fmu_instance *c, const ob_design *design)
+{
+    double *L = fmu_reals(c, V_L);
+    int k;
+    for (k = 0; k < OB_N_MAX; ++k) {
+        L[k] = k < design->n ? design->L[k] : 0.0;
+    }
+}
+
+/* The estimates start at zero; y'_hat = z2_hat - (sigma/a) y with the measured y. */
+static void initial_estimates(fmu_instance *c)
+{
+    double a = *fmu_reals(c, V_a), sigma = *fmu_reals(c, V_sigma), y = *fmu_reals(c, V_y);
+    double *mu_hat = fmu_reals(c, V_mu_hat);
+    int k;
+    *fmu_reals(c, V_z1_hat) = 0.0;
+    *fmu_reals(c, V_z2_hat) = 0.0;
+    for (k = 0; k < Q_MAX; ++k) {
+        mu_hat[k] = 0.0;
+    }
+    *fmu_reals(c, V_d1_hat) = 0.0;
+    *fmu_reals(c, V_y_dot_hat) = a != 0.0 ? -sigma / a * y : 0.0;
+}
+
+/* In initialisation mode the gain follows the design parameters when they are valid (bad
+   ones are reported at fmi2/3ExitInitializationMode). */
+void model_initialization_outputs(fmu_instance *c)
+{
+    ob_parameters parameters;
+    ob_design design;
+    char ignored[8];
+    fmu_problems none;
+    initial_estimates(c);
+    fmu_problems_init(&none, ignored, sizeof ignored);
+    read_parameters(c, &parameters);
+    if (ob_design_observer(&parameters, &design, &none) == 0) {
+        publish_gain(c, &design);
+    }
+}
+
+int model_configure(fmu_instance *c, char *problems, size_t size)
+{
+    ob_parameters parameters;
+    ob_design design;
+    fmu_problems list;
+    fmu_problems_init(&list, problems, size);
+    read_parameters(c, &parameters);
+    if (ob_design_observer(&parameters, &design, &list) > 0) {
+        return list.count;
+    }
+    /* discretised at the first step, when the step size is known */
+    ob_init((ob_observer *)c->model, &parameters, &design);
+    publish_gain(c, &design);
+    initial_estimates(c);
+    return 0;
+}
+
+/* math.isclose(a, b, rel_tol=1e-12): the Python block keeps its discretisation then. */
+static int same_step(double a, double b)
+{
+    return fabs(a - b) <= 1e-12 * (fabs(a) > fabs(b) ? fabs(a) : fabs(b));
+}
+
+fmu_status model_do_step(fmu_instance *c, double t, double h)
+{
+    ob_observer *o = (ob_observer *)c->model;
+    double *mu_hat = fmu_reals(c, V_mu_hat);
+    char text[32];
+    int k, finite = 1;
+    if (!fmu_inputs_finite(c, t)) {
+        return FMU_DISCARD;
+    }
+    if (!o->discretised) {
+        ob_reset(o, *fmu_reals(c, V_y));
+        ob_discretise(o, h);
+    } else if (!same_step(o->h, h)) { /* a new step size keeps the estimate and the last sample */
+        ob_discretise(o, h);
+    }
+    ob_step(o, *fmu_reals(c, V_y), *fmu_reals(c, V_u));
+    *fmu_reals(c, V_z1_hat) = o->state[0];
+    *fmu_reals(c, V_z2_hat) = o->state[1];
+    for (k = 0; k < o->design.q; ++k) {
+        mu_hat[k] = o->state[OB_M + k];
+    }
+    *fmu_reals(c, V_d1_hat) = ob_d1_hat(o);
+    *fmu_reals(c, V_y_dot_hat) = ob_y_dot_hat(o);
+    for (k = 0; k < o->design.n; ++k) {
+        finite &= isfinite(o->state[k]) != 0;
+    }
+    if (!finite) {
+        fmu_format_double(t + h, text, sizeof text);
+        fmu_log(c, FMU_ERROR, "estimate became non-finite at t = %s", text);
+        return FMU_DISCARD;
+    }
+    return FMU_OK;
+}

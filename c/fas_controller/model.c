@@ -1,0 +1,75 @@
+/*
+ * model.c - FasControllerC on the shared FMI layer: the hooks of ../fmu/fmu_model.h around
+ * controller_core.c (the behaviour of controller_fmu/fas_controller_slave.py).
+ *
+ * Timing: the importer sets y(t_k+1) and the estimates at t_k+1, then steps the controller
+ * over [t_k, t_k+1]; its outputs are u(t_k+1), beta(t_k+1) and the reference at t_k+1.
+ */
+#include <math.h>
+
+#include "config.h"
+#include "controller_core.h"
+#include "fmu_model.h"
+#include "fmu_text.h"
+
+static void read_parameters(fmu_instance *c, fc_parameters *p)
+{
+    p->r = *fmu_reals(c, V_r);
+    p->physical.a = *fmu_reals(c, V_a);
+    p->physical.sigma = *fmu_reals(c, V_sigma);
+    p->physical.M = *fmu_reals(c, V_M);
+    p->physical.g = *fmu_reals(c, V_g);
+    p->physical.l = *fmu_reals(c, V_l);
+    p->ref_amplitude = *fmu_reals(c, V_ref_amplitude);
+    p->ref_omega = *fmu_reals(c, V_ref_omega);
+}
+
+static void publish(fmu_instance *c, double t)
+{
+    fc_output out = fc_control((const fc_law *)c->model, t, *fmu_reals(c, V_y), *fmu_reals(c, V_z2_hat),
+                               *fmu_reals(c, V_d1_hat));
+    *fmu_reals(c, V_u) = out.u;
+    *fmu_reals(c, V_beta) = out.beta;
+    *fmu_reals(c, V_y_d) = out.y_d;
+    *fmu_reals(c, V_y_d_dot) = out.y_d_dot;
+    *fmu_reals(c, V_y_d_ddot) = out.y_d_ddot;
+}
+
+int model_configure(fmu_instance *c, char *problems, size_t size)
+{
+    fc_parameters parameters;
+    fmu_problems list;
+    fmu_problems_init(&list, problems, size);
+    read_parameters(c, &parameters);
+    if (fc_check_parameters(&parameters, &list) > 0) {
+        return list.count;
+    }
+    fc_init((fc_law *)c->model, &parameters);
+    publish(c, c->start_time);
+    return 0;
+}
+
+/* get-after-set is allowed in initialisation mode: u(t0) follows y(t0), the estimates and
+   any parameter just set. Bad parameters are reported at exit. */
+void model_initialization_outputs(fmu_instance *c)
+{
+    char ignored[8];
+    (void)model_configure(c, ignored, sizeof ignored);
+}
+
+fmu_status model_do_step(fmu_instance *c, double t, double h)
+{
+    char text[32];
+    if (!fmu_inputs_finite(c, t)) {
+        return FMU_DISCARD;
+    }
+    /* The inputs set before this step are the samples at its end (the importer exchanges them
+       after the plant and observer stepped), so u is the control at t + h. */
+    publish(c, t + h);
+    if (!isfinite(*fmu_reals(c, V_u))) {
+        fmu_format_double(t + h, text, sizeof text);
+        fmu_log(c, FMU_ERROR, "control became non-finite at t = %s", text);
+        return FMU_DISCARD;
+    }
+    return FMU_OK;
+}

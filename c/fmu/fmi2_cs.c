@@ -1,0 +1,499 @@
+/*
+ * fmi2_cs.c - the FMI 2.0 Co-Simulation API of every block, written once.
+ *
+ * A shared library exports the plain fmi2 names: FMI2_FUNCTION_PREFIX is deliberately not
+ * defined, so fmi2Functions.h gives the functions default visibility while everything else
+ * is built hidden (-fvisibility=hidden). The state machine, logging, status handling and
+ * value checks are fmu_instance.c's; this file maps the FMI 2 calls and types onto them.
+ *
+ * FMI 2 states used: Instantiated, InitializationMode, StepComplete, StepFailed (after a
+ * discarded step), Terminated, Error. fmi2DoStep is synchronous (never fmi2Pending), so
+ * StepInProgress and StepCanceled are never entered.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "fmu_layer.h"
+#include "fmu_text.h"
+#include "fmu_token.h" /* FMU_TOKEN: the GUID, generated at build time from the sources */
+
+#define MASK_GET_STATUS (FMU_STEP_MODE | FMU_STEP_FAILED | FMU_TERMINATED)
+
+static void emit(const fmu_instance *c, fmu_status status, const char *category, const char *message)
+{
+    fmi2CallbackLogger logger = (fmi2CallbackLogger)c->host_logger;
+    if (logger != NULL) {
+        logger(c->host_environment, c->name, (fmi2Status)status, category, "%s", message);
+    }
+}
+
+/* Before an instance exists: report through the importer's logger directly. */
+static void log_instantiation_error(const fmi2CallbackFunctions *functions, fmi2String instanceName,
+                                    const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+static void log_instantiation_error(const fmi2CallbackFunctions *functions, fmi2String instanceName,
+                                    const char *format, ...)
+{
+    char message[1024];
+    int length;
+    va_list args;
+    if (functions == NULL || functions->logger == NULL) {
+        return;
+    }
+    length = snprintf(message, sizeof message, "%s: fmi2Instantiate: ", FMU_MODEL.identifier);
+    if (length < 0 || (size_t)length >= sizeof message) {
+        length = 0;
+    }
+    va_start(args, format);
+    vsnprintf(message + length, sizeof message - (size_t)length, format, args);
+    va_end(args);
+    functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError", "%s", message);
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Common functions                                                                     */
+/* ------------------------------------------------------------------------------------ */
+
+const char *fmi2GetTypesPlatform(void)
+{
+    return fmi2TypesPlatform;
+}
+
+const char *fmi2GetVersion(void)
+{
+    return fmi2Version;
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !fmu_allowed(c, "fmi2SetDebugLogging", FMU_ANY_STATE)) {
+        return fmi2Error;
+    }
+    return (fmi2Status)fmu_set_debug_logging(c, "fmi2SetDebugLogging", loggingOn != fmi2False, nCategories,
+                                             categories);
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    fmu_instance *c;
+    (void)fmuResourceLocation; /* the FMU has no resources */
+    (void)visible;             /* and no user interface */
+    if (functions == NULL) {
+        return NULL;
+    }
+    if (instanceName == NULL || instanceName[0] == '\0') {
+        log_instantiation_error(functions, instanceName, "missing instance name");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        log_instantiation_error(functions, instanceName, "only Co-Simulation is supported (fmuType = %d)",
+                                (int)fmuType);
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, FMU_TOKEN) != 0) {
+        log_instantiation_error(functions, instanceName, "GUID '%s' does not match this FMU's '%s'",
+                                fmuGUID != NULL ? fmuGUID : "(null)", FMU_TOKEN);
+        return NULL;
+    }
+    c = fmu_instantiate(2, instanceName, functions->allocateMemory != NULL ? functions->allocateMemory : calloc,
+                        functions->freeMemory != NULL ? functions->freeMemory : free, emit,
+                        functions->componentEnvironment, (void (*)(void))functions->logger,
+                        loggingOn != fmi2False);
+    if (c == NULL) {
+        log_instantiation_error(functions, instanceName, "out of memory");
+    }
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component component)
+{
+    fmu_free((fmu_instance *)component);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    char text[2][32];
+    (void)toleranceDefined; /* fixed-step numerics: no tolerance to honour */
+    (void)tolerance;
+    if (c == NULL || !fmu_allowed(c, "fmi2SetupExperiment", FMU_INSTANTIATED)) {
+        return fmi2Error;
+    }
+    if (!isfinite(startTime)) {
+        fmu_format_double(startTime, text[0], sizeof text[0]);
+        return (fmi2Status)fmu_fail(c, "fmi2SetupExperiment: startTime must be finite, got %s", text[0]);
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        fmu_format_double(stopTime, text[0], sizeof text[0]);
+        fmu_format_double(startTime, text[1], sizeof text[1]);
+        return (fmi2Status)fmu_fail(c, "fmi2SetupExperiment: stopTime (%s) must be >= startTime (%s)", text[0],
+                                    text[1]);
+    }
+    c->start_time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component component)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL) {
+        return fmi2Error;
+    }
+    return (fmi2Status)fmu_enter_initialization(c, "fmi2EnterInitializationMode", c->start_time);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component component)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    return c == NULL ? fmi2Error : (fmi2Status)fmu_exit_initialization(c, "fmi2ExitInitializationMode");
+}
+
+fmi2Status fmi2Terminate(fmi2Component component)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    return c == NULL ? fmi2Error : (fmi2Status)fmu_terminate(c, "fmi2Terminate");
+}
+
+fmi2Status fmi2Reset(fmi2Component component)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    /* back to Instantiated with the start values; the start time of fmi2SetupExperiment too */
+    return c == NULL ? fmi2Error : (fmi2Status)fmu_reset(c, "fmi2Reset");
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Getting and setting values                                                           */
+/* ------------------------------------------------------------------------------------ */
+
+/* State, pointers, value references and types of a get or set; 1 if all is well. */
+static int check_access(fmu_instance *c, const char *function, const fmi2ValueReference vr[], size_t nvr,
+                        const void *values, fmu_type type, int setting)
+{
+    size_t k;
+    if (!fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
+        return 0;
+    }
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        (void)fmu_fail(c, "%s: NULL value reference or value array", function);
+        return 0;
+    }
+    for (k = 0; k < nvr; ++k) {
+        if (vr[k] >= (fmi2ValueReference)c->n_scalars) {
+            (void)fmu_fail(c, "%s: unknown value reference %u", function, vr[k]);
+            return 0;
+        }
+        if (!fmu_check_variable(c, function, vr[k], c->owner[vr[k]], (int)vr[k], type, setting)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2GetReal", vr, nvr, value, FMU_REAL, 0)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        value[k] = c->real[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2GetInteger", vr, nvr, value, FMU_INTEGER, 0)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        value[k] = c->integer[vr[k]];
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    /* There are no Boolean variables: only an empty request succeeds. */
+    if (c == NULL || !check_access(c, "fmi2GetBoolean", vr, nvr, value, FMU_BOOLEAN, 0)) {
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2GetString", vr, nvr, value, FMU_STRING, 0)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        value[k] = c->string[vr[k]]; /* valid until the variable is set again */
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2SetReal", vr, nvr, value, FMU_REAL, 1)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        c->real[vr[k]] = value[k];
+    }
+    fmu_values_changed(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2SetInteger", vr, nvr, value, FMU_INTEGER, 1)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        c->integer[vr[k]] = value[k];
+    }
+    fmu_values_changed(c);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_access(c, "fmi2SetBoolean", vr, nvr, value, FMU_BOOLEAN, 1)) {
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    fmu_instance *c = (fmu_instance *)component;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi2SetString", vr, nvr, value, FMU_STRING, 1)) {
+        return fmi2Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        if (fmu_store_string(c, "fmi2SetString", (int)vr[k], value[k]) != FMU_OK) {
+            return fmi2Error;
+        }
+    }
+    fmu_values_changed(c);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Co-Simulation                                                                        */
+/* ------------------------------------------------------------------------------------ */
+
+fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    (void)noSetFMUStatePriorToCurrentPoint; /* no FMU state is kept */
+    if (c == NULL) {
+        return fmi2Error;
+    }
+    return (fmi2Status)fmu_do_step(c, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component component)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    /* fmi2DoStep never returns fmi2Pending, so there is never a step to cancel. */
+    if (c == NULL || !fmu_allowed(c, "fmi2CancelStep", 0)) {
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+/* A status kind this FMU cannot report: fmi2Discard, state unchanged. */
+static fmi2Status status_not_available(fmu_instance *c, const char *function, fmi2StatusKind kind)
+{
+    static const char *const kinds[] = { "fmi2DoStepStatus", "fmi2PendingStatus", "fmi2LastSuccessfulTime",
+                                         "fmi2Terminated" };
+    const char *name = (unsigned)kind < 4 ? kinds[kind] : "an unknown status kind";
+    fmu_log(c, FMU_DISCARD, "%s: %s is not available (fmi2DoStep is synchronous and never returns fmi2Pending)",
+            function, name);
+    return fmi2Discard;
+}
+
+static int check_status_call(fmu_instance *c, const char *function, const void *value)
+{
+    if (!fmu_allowed(c, function, MASK_GET_STATUS)) {
+        return 0;
+    }
+    if (value == NULL) {
+        (void)fmu_fail(c, "%s: NULL value pointer", function);
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_status_call(c, "fmi2GetStatus", value)) {
+        return fmi2Error;
+    }
+    return status_not_available(c, "fmi2GetStatus", s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_status_call(c, "fmi2GetRealStatus", value)) {
+        return fmi2Error;
+    }
+    if (s == fmi2LastSuccessfulTime) {
+        *value = c->last_successful_time;
+        return fmi2OK;
+    }
+    return status_not_available(c, "fmi2GetRealStatus", s);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer *value)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_status_call(c, "fmi2GetIntegerStatus", value)) {
+        return fmi2Error;
+    }
+    return status_not_available(c, "fmi2GetIntegerStatus", s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_status_call(c, "fmi2GetBooleanStatus", value)) {
+        return fmi2Error;
+    }
+    if (s == fmi2Terminated) {
+        /* After a failed step the slave cannot go on; otherwise it never asks to stop. */
+        *value = c->state == FMU_STEP_FAILED ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return status_not_available(c, "fmi2GetBooleanStatus", s);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String *value)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !check_status_call(c, "fmi2GetStringStatus", value)) {
+        return fmi2Error;
+    }
+    return status_not_available(c, "fmi2GetStringStatus", s);
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Unsupported capabilities (all false in modelDescription.xml)                         */
+/* ------------------------------------------------------------------------------------ */
+
+static fmi2Status not_supported(fmi2Component component, const char *function, const char *capability)
+{
+    fmu_instance *c = (fmu_instance *)component;
+    return c == NULL ? fmi2Error : (fmi2Status)fmu_not_supported(c, function, capability);
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    (void)FMUstate;
+    return not_supported(c, "fmi2GetFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    (void)FMUstate;
+    return not_supported(c, "fmi2SetFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    (void)FMUstate;
+    return not_supported(c, "fmi2FreeFMUstate", "canGetAndSetFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    (void)FMUstate;
+    (void)size;
+    return not_supported(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
+{
+    (void)FMUstate;
+    (void)serializedState;
+    (void)size;
+    return not_supported(c, "fmi2SerializeFMUstate", "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate)
+{
+    (void)serializedState;
+    (void)size;
+    (void)FMUstate;
+    return not_supported(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate=\"false\"");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[])
+{
+    (void)vUnknown_ref;
+    (void)nUnknown;
+    (void)vKnown_ref;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
+    return not_supported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative=\"false\"");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return not_supported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs=\"false\"");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    return not_supported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder=\"0\"");
+}

@@ -1,0 +1,434 @@
+/*
+ * fmi3_cs.c - the FMI 3.0 Co-Simulation API of every block, written once.
+ *
+ * Like fmi2_cs.c, a thin mapping onto fmu_instance.c (state machine, logging, status
+ * handling, value checks); FMI3_FUNCTION_PREFIX is not defined, so the plain fmi3 names are
+ * exported and nothing else (-fvisibility=hidden). Functions of interfaces and capabilities
+ * these FMUs do not offer (Model Exchange, Scheduled Execution, event mode, clocks, FMU
+ * state, derivatives, configuration mode) are in fmi3_unsupported.c.
+ *
+ * Value references: 0 is the independent variable `time`, 1 + k the k-th variable of the
+ * block's table; an array (W, S, mu_hat, L, ...) is one value reference whose values are
+ * its elements in row-major order.
+ *
+ * FMI 3 states used: Instantiated, InitializationMode, StepMode, StepDiscarded (after
+ * fmi3DoStep returned fmi3Discard with terminateSimulation = true: only getting values,
+ * terminate, reset and free are accepted), Terminated, Error.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "fmi3_layer.h"
+#include "fmu_layer.h"
+#include "fmu_token.h" /* FMU_TOKEN: the instantiationToken, generated at build time */
+
+#define TIME_VR 0u
+
+static void emit(const fmu_instance *c, fmu_status status, const char *category, const char *message)
+{
+    fmi3LogMessageCallback logger = (fmi3LogMessageCallback)c->host_logger;
+    if (logger != NULL) {
+        logger(c->host_environment, (fmi3Status)status, category, message);
+    }
+}
+
+void fmi3_log_without_instance(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logger,
+                               const char *function, const char *text)
+{
+    char message[1024];
+    if (logger == NULL) {
+        return;
+    }
+    snprintf(message, sizeof message, "%s: %s: %s", FMU_MODEL.identifier, function, text);
+    logger(environment, fmi3Error, "logStatusError", message);
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Common functions                                                                     */
+/* ------------------------------------------------------------------------------------ */
+
+const char *fmi3GetVersion(void)
+{
+    return fmi3Version;
+}
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
+                               const fmi3String categories[])
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    if (c == NULL || !fmu_allowed(c, "fmi3SetDebugLogging", FMU_ANY_STATE)) {
+        return fmi3Error;
+    }
+    return (fmi3Status)fmu_set_debug_logging(c, "fmi3SetDebugLogging", loggingOn, nCategories, categories);
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment,
+                                         fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    fmu_instance *c;
+    char text[512];
+    (void)resourcePath;        /* no resources */
+    (void)visible;             /* no user interface */
+    (void)earlyReturnAllowed;  /* steps always complete */
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;  /* providesIntermediateUpdate="false" */
+    if (instanceName == NULL || instanceName[0] == '\0') {
+        fmi3_log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation",
+                                  "missing instance name");
+        return NULL;
+    }
+    if (instantiationToken == NULL || strcmp(instantiationToken, FMU_TOKEN) != 0) {
+        snprintf(text, sizeof text, "instantiationToken '%s' does not match this FMU's '%s'",
+                 instantiationToken != NULL ? instantiationToken : "(null)", FMU_TOKEN);
+        fmi3_log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation", text);
+        return NULL;
+    }
+    if (eventModeUsed) {
+        fmi3_log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation",
+                                  "eventModeUsed = true, but this FMU has no event mode (hasEventMode=\"false\")");
+        return NULL;
+    }
+    if (nRequiredIntermediateVariables > 0) {
+        fmi3_log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation",
+                                  "requiredIntermediateVariables given, but this FMU provides no intermediate "
+                                  "update (providesIntermediateUpdate=\"false\")");
+        return NULL;
+    }
+    c = fmu_instantiate(3, instanceName, calloc, free, emit, instanceEnvironment, (void (*)(void))logMessage,
+                        loggingOn);
+    if (c == NULL) {
+        fmi3_log_without_instance(instanceEnvironment, logMessage, "fmi3InstantiateCoSimulation", "out of memory");
+    }
+    return c;
+}
+
+void fmi3FreeInstance(fmi3Instance instance)
+{
+    fmu_free((fmu_instance *)instance);
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    (void)toleranceDefined; /* fixed-step numerics: no tolerance to honour */
+    (void)tolerance;
+    if (c == NULL || !fmu_allowed(c, "fmi3EnterInitializationMode", FMU_MASK_ENTER_INITIALIZATION)) {
+        return fmi3Error;
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        return (fmi3Status)fmu_fail(c, "fmi3EnterInitializationMode: stopTime must be >= startTime");
+    }
+    return (fmi3Status)fmu_enter_initialization(c, "fmi3EnterInitializationMode", startTime);
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    return c == NULL ? fmi3Error : (fmi3Status)fmu_exit_initialization(c, "fmi3ExitInitializationMode");
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    return c == NULL ? fmi3Error : (fmi3Status)fmu_terminate(c, "fmi3Terminate");
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    return c == NULL ? fmi3Error : (fmi3Status)fmu_reset(c, "fmi3Reset");
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Getting and setting values                                                           */
+/* ------------------------------------------------------------------------------------ */
+
+/*
+ * Check a get or set of `type` (state, pointers, value references, types, settability,
+ * and that nValues is the number of values the references stand for). Returns 1 if all is
+ * well. `time` (vr 0) is a readable Float64.
+ */
+static int check_access(fmu_instance *c, const char *function, const fmi3ValueReference vr[], size_t nvr,
+                        const void *values, size_t n_values, fmu_type type, int setting)
+{
+    size_t k, expected = 0;
+    if (!fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
+        return 0;
+    }
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        (void)fmu_fail(c, "%s: NULL value reference or value array", function);
+        return 0;
+    }
+    for (k = 0; k < nvr; ++k) {
+        if (vr[k] == TIME_VR && type == FMU_REAL) {
+            if (setting) {
+                (void)fmu_fail(c, "%s: variable time (valueReference 0) is the independent variable and "
+                               "cannot be set", function);
+                return 0;
+            }
+            expected += 1;
+            continue;
+        }
+        if (vr[k] == TIME_VR || vr[k] > (fmi3ValueReference)FMU_MODEL.n_variables) {
+            if (vr[k] == TIME_VR) {
+                (void)fmu_fail(c, "%s: variable time (valueReference 0) is of type Float64, not %s", function,
+                               fmu_type_name(c, type));
+            } else {
+                (void)fmu_fail(c, "%s: unknown value reference %u", function, vr[k]);
+            }
+            return 0;
+        }
+        if (!fmu_check_variable(c, function, vr[k], (int)vr[k] - 1, -1, type, setting)) {
+            return 0;
+        }
+        expected += (size_t)fmu_element_count(&FMU_MODEL.variables[vr[k] - 1]);
+    }
+    if (expected != n_values) {
+        (void)fmu_fail(c, "%s: nValues is %lu, but the value references stand for %lu values", function,
+                       (unsigned long)n_values, (unsigned long)expected);
+        return 0;
+    }
+    return 1;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
+                          size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k, at = 0;
+    if (c == NULL || !check_access(c, "fmi3GetFloat64", vr, nvr, values, nValues, FMU_REAL, 0)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        if (vr[k] == TIME_VR) {
+            values[at++] = c->time;
+        } else {
+            int variable = (int)vr[k] - 1, count = fmu_element_count(&FMU_MODEL.variables[variable]);
+            memcpy(&values[at], &c->real[c->offset[variable]], sizeof(double) * (size_t)count);
+            at += (size_t)count;
+        }
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k, at = 0;
+    if (c == NULL || !check_access(c, "fmi3SetFloat64", vr, nvr, values, nValues, FMU_REAL, 1)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        int variable = (int)vr[k] - 1, count = fmu_element_count(&FMU_MODEL.variables[variable]);
+        memcpy(&c->real[c->offset[variable]], &values[at], sizeof(double) * (size_t)count);
+        at += (size_t)count;
+    }
+    fmu_values_changed(c);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
+                        size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi3GetInt32", vr, nvr, values, nValues, FMU_INTEGER, 0)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) { /* the Int32 variables are scalars */
+        values[k] = c->integer[c->offset[vr[k] - 1]];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
+                        size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi3SetInt32", vr, nvr, values, nValues, FMU_INTEGER, 1)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        c->integer[c->offset[vr[k] - 1]] = values[k];
+    }
+    fmu_values_changed(c);
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
+                         size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi3GetString", vr, nvr, values, nValues, FMU_STRING, 0)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) { /* valid until the variable is set again */
+        values[k] = c->string[c->offset[vr[k] - 1]];
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    size_t k;
+    if (c == NULL || !check_access(c, "fmi3SetString", vr, nvr, values, nValues, FMU_STRING, 1)) {
+        return fmi3Error;
+    }
+    for (k = 0; k < nvr; ++k) {
+        if (fmu_store_string(c, "fmi3SetString", c->offset[vr[k] - 1], values[k]) != FMU_OK) {
+            return fmi3Error;
+        }
+    }
+    fmu_values_changed(c);
+    return fmi3OK;
+}
+
+fmi3Status fmi3_refuse_type(fmi3Instance instance, const char *function, const fmi3ValueReference vr[],
+                            size_t nvr, const char *type, int setting)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    if (c == NULL || !fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
+        return fmi3Error;
+    }
+    if (nvr == 0) {
+        return fmi3OK;
+    }
+    if (vr == NULL) {
+        return (fmi3Status)fmu_fail(c, "%s: NULL value reference array", function);
+    }
+    if (vr[0] == TIME_VR) {
+        return (fmi3Status)fmu_fail(c, "%s: variable time (valueReference 0) is of type Float64, not %s", function,
+                                    type);
+    }
+    if (vr[0] > (fmi3ValueReference)FMU_MODEL.n_variables) {
+        return (fmi3Status)fmu_fail(c, "%s: unknown value reference %u", function, vr[0]);
+    }
+    return (fmi3Status)fmu_fail(c, "%s: variable %s (valueReference %u) is of type %s, not %s", function,
+                                FMU_MODEL.variables[vr[0] - 1].name, vr[0],
+                                fmu_type_name(c, FMU_MODEL.variables[vr[0] - 1].type), type);
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Variable dependencies (the ModelStructure of modelDescription.xml, from the same table) */
+/* ------------------------------------------------------------------------------------ */
+
+static const int *dependencies_of(fmu_instance *c, const char *function, fmi3ValueReference dependent)
+{
+    const fmu_variable *v;
+    if (dependent == TIME_VR || dependent > (fmi3ValueReference)FMU_MODEL.n_variables) {
+        (void)fmu_fail(c, "%s: value reference %u is not an output or calculated parameter", function, dependent);
+        return NULL;
+    }
+    v = &FMU_MODEL.variables[dependent - 1];
+    if (v->causality == FMU_OUTPUT && c->state != FMU_INSTANTIATED && c->state != FMU_INITIALIZATION_MODE) {
+        return v->output_dependencies;
+    }
+    if (v->causality == FMU_OUTPUT || v->causality == FMU_CALCULATED_PARAMETER) {
+        return v->initial_dependencies;
+    }
+    (void)fmu_fail(c, "%s: variable %s (valueReference %u) is not an output or calculated parameter", function,
+                   v->name, dependent);
+    return NULL;
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
+                                               size_t *nDependencies)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    const int *list;
+    size_t n = 0;
+    if (c == NULL || !fmu_allowed(c, "fmi3GetNumberOfVariableDependencies", FMU_ANY_STATE)) {
+        return fmi3Error;
+    }
+    list = dependencies_of(c, "fmi3GetNumberOfVariableDependencies", valueReference);
+    if (list == NULL || nDependencies == NULL) {
+        return list == NULL ? fmi3Error
+                            : (fmi3Status)fmu_fail(c, "fmi3GetNumberOfVariableDependencies: NULL nDependencies");
+    }
+    while (list[n] != FMU_END) {
+        n += 1;
+    }
+    *nDependencies = n;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    const int *list;
+    size_t n = 0, k;
+    if (c == NULL || !fmu_allowed(c, "fmi3GetVariableDependencies", FMU_ANY_STATE)) {
+        return fmi3Error;
+    }
+    list = dependencies_of(c, "fmi3GetVariableDependencies", dependent);
+    if (list == NULL) {
+        return fmi3Error;
+    }
+    while (list[n] != FMU_END) {
+        n += 1;
+    }
+    if (n != nDependencies) {
+        return (fmi3Status)fmu_fail(c, "fmi3GetVariableDependencies: nDependencies is %lu, the variable has %lu",
+                                    (unsigned long)nDependencies, (unsigned long)n);
+    }
+    if (n > 0 && (elementIndicesOfDependent == NULL || independents == NULL || elementIndicesOfIndependents == NULL
+                  || dependencyKinds == NULL)) {
+        return (fmi3Status)fmu_fail(c, "fmi3GetVariableDependencies: NULL array");
+    }
+    for (k = 0; k < n; ++k) { /* every element depends on every element of each listed variable */
+        elementIndicesOfDependent[k] = 0;
+        independents[k] = (fmi3ValueReference)(list[k] + 1);
+        elementIndicesOfIndependents[k] = 0;
+        dependencyKinds[k] = fmi3Dependent;
+    }
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------------------------ */
+/* Co-Simulation                                                                        */
+/* ------------------------------------------------------------------------------------ */
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
+                      fmi3Float64 *lastSuccessfulTime)
+{
+    fmu_instance *c = (fmu_instance *)instance;
+    fmi3Status status;
+    (void)noSetFMUStatePriorToCurrentPoint; /* no FMU state is kept */
+    if (c == NULL) {
+        return fmi3Error;
+    }
+    status = (fmi3Status)fmu_do_step(c, "fmi3DoStep", currentCommunicationPoint, communicationStepSize);
+    if (eventHandlingNeeded != NULL) {
+        *eventHandlingNeeded = fmi3False;
+    }
+    if (earlyReturn != NULL) {
+        *earlyReturn = fmi3False;
+    }
+    if (terminateSimulation != NULL) { /* a discarded step cannot be retried: stop */
+        *terminateSimulation = status == fmi3Discard ? fmi3True : fmi3False;
+    }
+    if (lastSuccessfulTime != NULL) {
+        *lastSuccessfulTime = c->last_successful_time;
+    }
+    return status;
+}

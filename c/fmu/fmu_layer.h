@@ -1,0 +1,79 @@
+/*
+ * fmu_layer.h - the part of the FMI layer that FMI 2 and FMI 3 share (fmu_instance.c):
+ * instances, values, logging, status handling, the checks of every get and set, and the
+ * initialisation and step logic that calls the block's hooks. fmi2_cs.c and fmi3_cs.c
+ * only translate their standard's calls, types and state names onto it.
+ */
+#ifndef FASCDF_FMU_LAYER_H
+#define FASCDF_FMU_LAYER_H
+
+#include "fmu_model.h"
+
+/* Masks of the states each kind of call is allowed in (the FMI 2 / FMI 3 CS state tables,
+   restricted to the states these FMUs enter: no asynchronous steps, no event mode). */
+#define FMU_ANY_STATE                                                                     \
+    (FMU_INSTANTIATED | FMU_INITIALIZATION_MODE | FMU_STEP_MODE | FMU_STEP_FAILED |      \
+     FMU_TERMINATED | FMU_ERROR_STATE)
+#define FMU_MASK_ENTER_INITIALIZATION FMU_INSTANTIATED
+#define FMU_MASK_EXIT_INITIALIZATION FMU_INITIALIZATION_MODE
+#define FMU_MASK_DO_STEP FMU_STEP_MODE
+#define FMU_MASK_TERMINATE (FMU_STEP_MODE | FMU_STEP_FAILED)
+#define FMU_MASK_GET                                                                      \
+    (FMU_INITIALIZATION_MODE | FMU_STEP_MODE | FMU_STEP_FAILED | FMU_TERMINATED | FMU_ERROR_STATE)
+#define FMU_MASK_SET (FMU_INSTANTIATED | FMU_INITIALIZATION_MODE | FMU_STEP_MODE)
+
+/* A new instance in state Instantiated with every value at its start, or NULL (out of memory). */
+fmu_instance *fmu_instantiate(int fmi_version, const char *name, void *(*allocate)(size_t, size_t),
+                              void (*release)(void *),
+                              void (*emit)(const fmu_instance *, fmu_status, const char *, const char *),
+                              void *host_environment, void (*host_logger)(void), int logging_on);
+void fmu_free(fmu_instance *c);
+
+/* Every value back to its start, the block's state zeroed; 0, or -1 if out of memory. */
+int fmu_reset_values(fmu_instance *c);
+
+/* The name of the instance's state as its standard calls it. */
+const char *fmu_state_name(const fmu_instance *c);
+
+/* Log an error, enter the Error state and return FMU_ERROR. */
+fmu_status fmu_fail(fmu_instance *c, const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+/* Is `function` allowed in the current state? If not: log, enter Error, return 0. */
+int fmu_allowed(fmu_instance *c, const char *function, unsigned mask);
+
+/* Can `variable` (table index; scalar: the element for FMI 2, -1 for the whole FMI 3
+   variable) be read or (setting != 0) written as `type` now? Logs, naming the variable and
+   its value reference vr, and enters Error (returns 0) if not. */
+int fmu_check_variable(fmu_instance *c, const char *function, unsigned vr, int variable, int scalar,
+                       fmu_type type, int setting);
+
+/* The FMI 2 name of a scalar: "y", "S[2]", "W[1,2]". */
+void fmu_element_name(const fmu_instance *c, int scalar, char *buffer, size_t size);
+
+/* Name of a type in the standard's words (Real/Float64, Integer/Int32, String). */
+const char *fmu_type_name(const fmu_instance *c, fmu_type type);
+
+/* Store a copy of a string value; FMU_OK or FMU_ERROR (logged). */
+fmu_status fmu_store_string(fmu_instance *c, const char *function, int scalar, const char *value);
+
+/* After values were set: in initialisation mode the outputs follow them. */
+void fmu_values_changed(fmu_instance *c);
+
+fmu_status fmu_set_debug_logging(fmu_instance *c, const char *function, int logging_on, size_t n,
+                                 const char *const categories[]);
+fmu_status fmu_enter_initialization(fmu_instance *c, const char *function, double start_time);
+fmu_status fmu_exit_initialization(fmu_instance *c, const char *function);
+fmu_status fmu_do_step(fmu_instance *c, const char *function, double t, double h);
+fmu_status fmu_terminate(fmu_instance *c, const char *function);
+fmu_status fmu_reset(fmu_instance *c, const char *function);
+
+/* A function the FMU does not support (its capability flag is false): Error with a message. */
+fmu_status fmu_not_supported(fmu_instance *c, const char *function, const char *why);
+
+extern const char *const FMU_LOG_CATEGORY_NAMES[FMU_LOG_CATEGORIES];
+
+#endif

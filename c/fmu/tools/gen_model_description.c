@@ -1,0 +1,429 @@
+/*
+ * gen_model_description.c - writes a block's modelDescription.xml (FMI 2.0 or 3.0) to stdout.
+ *
+ * A build-time host tool (fascdf/tools/build/compiled.py compiles it with the block's
+ * variables.c and runs it; it is not part of the FMU binary). It prints the same table the
+ * library is built from (FMU_MODEL), so the XML and the binary cannot disagree about
+ * value references, types, start values or dependencies.
+ *
+ * usage: gen_model_description 2 SOURCE_FILE...   (FMI 2: listed under <SourceFiles>)
+ *        gen_model_description 3                  (FMI 3: sources/buildDescription.xml lists them)
+ *
+ * The text follows the pythonfmu / pythonfmu3 blocks' modelDescription.xml as fascdf's glue
+ * writes it (tab indentation, element and attribute order, FMI 2 start values as "%.16g",
+ * FMI 3 start values as Python's repr), so the interface sections are textually identical;
+ * no generation date is written (reproducible builds).
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmu_model.h"
+#include "fmu_text.h"
+#include "fmu_token.h"
+
+/* SI base-unit exponents of every unit the blocks use, as the BaseUnit attributes that
+   fascdf_common/fmi_slave.py's _BASE_UNITS writes (in its key order). */
+typedef struct {
+    const char *name;
+    const char *base_unit;
+} unit_definition;
+
+static const unit_definition UNITS[] = { /* sorted by name, as Python's sorted() sorts */
+    { "1/s", "s=\"-1\"" },
+    { "Hz", "s=\"-1\"" },
+    { "N.m", "kg=\"1\" m=\"2\" s=\"-2\"" },
+    { "N.m.s/rad", "kg=\"1\" m=\"2\" s=\"-1\" rad=\"-1\"" },
+    { "kg", "kg=\"1\"" },
+    { "kg.m2", "kg=\"1\" m=\"2\"" },
+    { "m", "m=\"1\"" },
+    { "m/s2", "m=\"1\" s=\"-2\"" },
+    { "rad", "rad=\"1\"" },
+    { "rad/s", "rad=\"1\" s=\"-1\"" },
+    { "rad/s2", "rad=\"1\" s=\"-2\"" },
+    { "s", "s=\"1\"" },
+};
+#define N_UNITS ((int)(sizeof UNITS / sizeof UNITS[0]))
+
+static int fmi_version;
+
+static void put_escaped(const char *text)
+{
+    for (; *text != '\0'; ++text) {
+        switch (*text) {
+        case '&': fputs("&amp;", stdout); break;
+        case '<': fputs("&lt;", stdout); break;
+        case '>': fputs("&gt;", stdout); break;
+        case '"': fputs("&quot;", stdout); break;
+        case '\n': fputs("&#10;", stdout); break;
+        default: putchar(*text); break;
+        }
+    }
+}
+
+static void attribute(const char *name, const char *value)
+{
+    printf(" %s=\"", name);
+    put_escaped(value);
+    putchar('"');
+}
+
+static const char *causality_name(fmu_causality causality)
+{
+    switch (causality) {
+    case FMU_PARAMETER: return "parameter";
+    case FMU_CALCULATED_PARAMETER: return "calculatedParameter";
+    case FMU_INPUT: return "input";
+    case FMU_OUTPUT: return "output";
+    }
+    return "local";
+}
+
+static int is_unknown(const fmu_variable *v)
+{
+    return v->causality == FMU_OUTPUT || v->causality == FMU_CALCULATED_PARAMETER;
+}
+
+/* Table sanity the XML relies on; returns 0 or exits with a message. */
+static void check_table(void)
+{
+    int v, k;
+    for (v = 0; v < FMU_MODEL.n_variables; ++v) {
+        const fmu_variable *x = &FMU_MODEL.variables[v];
+        const int *lists[2];
+        lists[0] = x->output_dependencies;
+        lists[1] = x->initial_dependencies;
+        if (x->name == NULL) {
+            fprintf(stderr, "variable %d of %s has no table entry\n", v, FMU_MODEL.identifier);
+            exit(1);
+        }
+        if ((x->causality == FMU_OUTPUT && (lists[0] == NULL || lists[1] == NULL))
+            || (x->causality == FMU_CALCULATED_PARAMETER && lists[1] == NULL)) {
+            fprintf(stderr, "%s: dependency list missing\n", x->name);
+            exit(1);
+        }
+        for (k = 0; k < 2; ++k) {
+            int j;
+            for (j = 0; lists[k] != NULL && lists[k][j] != FMU_END; ++j) {
+                if ((j > 0 && lists[k][j] <= lists[k][j - 1]) || lists[k][j] < 0
+                    || lists[k][j] >= FMU_MODEL.n_variables) {
+                    fprintf(stderr, "%s: dependencies must be ascending table indices\n", x->name);
+                    exit(1);
+                }
+            }
+        }
+        if (x->unit != NULL) {
+            int known = 0;
+            for (k = 0; k < N_UNITS; ++k) {
+                known |= strcmp(UNITS[k].name, x->unit) == 0;
+            }
+            if (!known) {
+                fprintf(stderr, "%s: no UnitDefinition for unit %s\n", x->name, x->unit);
+                exit(1);
+            }
+        }
+    }
+}
+
+static void unit_definitions(void)
+{
+    int k, v;
+    printf("\t<UnitDefinitions>\n");
+    for (k = 0; k < N_UNITS; ++k) { /* UNITS is sorted by name, as Python's sorted() sorts */
+        int used = fmi_version == 3 && strcmp(UNITS[k].name, "s") == 0; /* the unit of `time` */
+        for (v = 0; v < FMU_MODEL.n_variables; ++v) {
+            const char *unit = FMU_MODEL.variables[v].unit;
+            used |= unit != NULL && strcmp(unit, UNITS[k].name) == 0;
+        }
+        if (!used) {
+            continue;
+        }
+        printf("\t\t<Unit");
+        attribute("name", UNITS[k].name);
+        printf(">\n\t\t\t<BaseUnit %s", UNITS[k].base_unit);
+        printf("/>\n\t\t</Unit>\n");
+    }
+    printf("\t</UnitDefinitions>\n");
+}
+
+static void log_categories(void)
+{
+    static const char *const names[] = { "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll" };
+    static const char *const statuses[] = { "Warning", "Discard", "Error", "Fatal" };
+    char description[64];
+    int k;
+    printf("\t<LogCategories>\n");
+    for (k = 0; k < 5; ++k) {
+        if (k < 4) {
+            snprintf(description, sizeof description, "Log messages with fmi%d%s status.", fmi_version, statuses[k]);
+        } else {
+            snprintf(description, sizeof description, "Log all messages.");
+        }
+        printf("\t\t<Category");
+        attribute("name", names[k]);
+        attribute("description", description);
+        printf("/>\n");
+    }
+    printf("\t</LogCategories>\n");
+    printf("\t<DefaultExperiment startTime=\"0.0\" stopTime=\"30.0\" stepSize=\"0.0001\"/>\n");
+}
+
+/* ---------------------------------------------------------------------------------- FMI 2 */
+
+static void fmi2_variables(void)
+{
+    char name[64], description[256];
+    int v, k, vr = 0;
+    printf("\t<ModelVariables>\n");
+    for (v = 0; v < FMU_MODEL.n_variables; ++v) {
+        const fmu_variable *x = &FMU_MODEL.variables[v];
+        int count = fmu_element_count(x);
+        for (k = 0; k < count; ++k, ++vr) {
+            if (x->rows == 0) {
+                snprintf(name, sizeof name, "%s", x->name);
+                snprintf(description, sizeof description, "%s", x->description);
+            } else if (x->cols == 0) {
+                snprintf(name, sizeof name, "%s[%d]", x->name, k + 1);
+                snprintf(description, sizeof description, x->element_description, k + 1);
+            } else {
+                snprintf(name, sizeof name, "%s[%d,%d]", x->name, k / x->cols + 1, k % x->cols + 1);
+                snprintf(description, sizeof description, x->element_description, k / x->cols + 1,
+                         k % x->cols + 1);
+            }
+            printf("\t\t<ScalarVariable");
+            attribute("name", name);
+            printf(" valueReference=\"%d\"", vr);
+            attribute("description", description);
+            attribute("causality", causality_name(x->causality));
+            attribute("variability", x->variability == FMU_FIXED ? "fixed" : "continuous");
+            if (is_unknown(x)) {
+                attribute("initial", "calculated");
+            }
+            switch (x->type) {
+            case FMU_REAL:
+                printf(">\n\t\t\t<Real");
+                if (x->real_start != NULL) {
+                    printf(" start=\"%.16g\"", x->real_start[k]);
+                }
+                if (x->unit != NULL) {
+                    attribute("unit", x->unit);
+                }
+                break;
+            case FMU_INTEGER: printf(">\n\t\t\t<Integer start=\"%d\"", x->integer_start); break;
+            case FMU_STRING:
+                printf(">\n\t\t\t<String");
+                attribute("start", x->string_start);
+                break;
+            case FMU_BOOLEAN: break;
+            }
+            printf("/>\n\t\t</ScalarVariable>\n");
+        }
+    }
+    printf("\t</ModelVariables>\n");
+}
+
+/* The 1-based scalar indices of every element of the listed variables. */
+static void fmi2_dependency_list(const int *list)
+{
+    int j, k, first = 1;
+    for (j = 0; list[j] != FMU_END; ++j) {
+        int start = 0, v;
+        for (v = 0; v < list[j]; ++v) {
+            start += fmu_element_count(&FMU_MODEL.variables[v]);
+        }
+        for (k = 0; k < fmu_element_count(&FMU_MODEL.variables[list[j]]); ++k) {
+            printf("%s%d", first ? "" : " ", start + k + 1);
+            first = 0;
+        }
+    }
+}
+
+static void fmi2_structure(void)
+{
+    int pass, v, k, index;
+    printf("\t<ModelStructure>\n");
+    for (pass = 0; pass < 2; ++pass) {
+        printf(pass == 0 ? "\t\t<Outputs>\n" : "\t\t<InitialUnknowns>\n");
+        for (v = 0, index = 1; v < FMU_MODEL.n_variables; ++v) {
+            const fmu_variable *x = &FMU_MODEL.variables[v];
+            int count = fmu_element_count(x);
+            int listed = pass == 0 ? x->causality == FMU_OUTPUT : is_unknown(x);
+            for (k = 0; k < count; ++k, ++index) {
+                if (!listed) {
+                    continue;
+                }
+                printf("\t\t\t<Unknown index=\"%d\" dependencies=\"", index);
+                fmi2_dependency_list(pass == 0 ? x->output_dependencies : x->initial_dependencies);
+                printf("\"/>\n");
+            }
+        }
+        printf(pass == 0 ? "\t\t</Outputs>\n" : "\t\t</InitialUnknowns>\n");
+    }
+    printf("\t</ModelStructure>\n");
+}
+
+static void fmi2_document(int n_sources, char **sources)
+{
+    int k;
+    printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    printf("<fmiModelDescription fmiVersion=\"2.0\"");
+    attribute("modelName", FMU_MODEL.identifier);
+    attribute("guid", FMU_TOKEN);
+    attribute("generationTool", "fascdf build (compiled C)");
+    attribute("variableNamingConvention", "structured");
+    attribute("description", FMU_MODEL.description);
+    attribute("author", FMU_MODEL.author);
+    printf(">\n\t<CoSimulation");
+    attribute("needsExecutionTool", "false");
+    attribute("canHandleVariableCommunicationStepSize", "true");
+    attribute("canInterpolateInputs", "false");
+    attribute("canBeInstantiatedOnlyOncePerProcess", "false");
+    attribute("canGetAndSetFMUstate", "false");
+    attribute("canSerializeFMUstate", "false");
+    attribute("modelIdentifier", FMU_MODEL.identifier);
+    attribute("providesDirectionalDerivative", "false");
+    printf(">\n\t\t<SourceFiles>\n");
+    for (k = 0; k < n_sources; ++k) {
+        printf("\t\t\t<File");
+        attribute("name", sources[k]);
+        printf("/>\n");
+    }
+    printf("\t\t</SourceFiles>\n\t</CoSimulation>\n");
+    unit_definitions();
+    log_categories();
+    fmi2_variables();
+    fmi2_structure();
+    printf("</fmiModelDescription>\n");
+}
+
+/* ---------------------------------------------------------------------------------- FMI 3 */
+
+static const char *fmi3_type_element(fmu_type type)
+{
+    switch (type) {
+    case FMU_REAL: return "Float64";
+    case FMU_INTEGER: return "Int32";
+    case FMU_STRING: return "String";
+    case FMU_BOOLEAN: return "Boolean";
+    }
+    return "Float64";
+}
+
+static void fmi3_variables(void)
+{
+    char text[32];
+    int v, k;
+    printf("\t<ModelVariables>\n");
+    printf("\t\t<Float64 name=\"time\" valueReference=\"0\" description=\"Simulation time\" "
+           "causality=\"independent\" variability=\"continuous\" unit=\"s\"/>\n");
+    for (v = 0; v < FMU_MODEL.n_variables; ++v) {
+        const fmu_variable *x = &FMU_MODEL.variables[v];
+        int count = fmu_element_count(x), children = x->rows > 0 || x->type == FMU_STRING;
+        printf("\t\t<%s", fmi3_type_element(x->type));
+        attribute("name", x->name);
+        printf(" valueReference=\"%d\"", v + 1);
+        attribute("description", x->description);
+        attribute("causality", causality_name(x->causality));
+        attribute("variability", x->variability == FMU_FIXED ? "fixed" : "continuous");
+        if (is_unknown(x)) {
+            attribute("initial", "calculated");
+        }
+        if (x->type == FMU_REAL && x->real_start != NULL) {
+            printf(" start=\"");
+            for (k = 0; k < count; ++k) {
+                fmu_format_double(x->real_start[k], text, sizeof text);
+                printf("%s%s", k > 0 ? " " : "", text);
+            }
+            putchar('"');
+        }
+        if (x->type == FMU_INTEGER) {
+            printf(" start=\"%d\"", x->integer_start);
+        }
+        if (x->unit != NULL) {
+            attribute("unit", x->unit);
+        }
+        if (!children) {
+            printf("/>\n");
+            continue;
+        }
+        printf(">\n");
+        if (x->type == FMU_STRING) {
+            printf("\t\t\t<Start");
+            attribute("value", x->string_start);
+            printf("/>\n");
+        }
+        if (x->rows > 0) {
+            printf("\t\t\t<Dimension start=\"%d\"/>\n", x->rows);
+        }
+        if (x->cols > 0) {
+            printf("\t\t\t<Dimension start=\"%d\"/>\n", x->cols);
+        }
+        printf("\t\t</%s>\n", fmi3_type_element(x->type));
+    }
+    printf("\t</ModelVariables>\n");
+}
+
+static void fmi3_structure(void)
+{
+    int pass, v, j;
+    printf("\t<ModelStructure>\n");
+    for (pass = 0; pass < 2; ++pass) {
+        for (v = 0; v < FMU_MODEL.n_variables; ++v) {
+            const fmu_variable *x = &FMU_MODEL.variables[v];
+            const int *list = pass == 0 ? x->output_dependencies : x->initial_dependencies;
+            if (pass == 0 ? x->causality != FMU_OUTPUT : !is_unknown(x)) {
+                continue;
+            }
+            printf("\t\t<%s valueReference=\"%d\" dependencies=\"", pass == 0 ? "Output" : "InitialUnknown", v + 1);
+            for (j = 0; list[j] != FMU_END; ++j) {
+                printf("%s%d", j > 0 ? " " : "", list[j] + 1);
+            }
+            printf("\"/>\n");
+        }
+    }
+    printf("\t</ModelStructure>\n");
+}
+
+static void fmi3_document(void)
+{
+    printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    printf("<fmiModelDescription fmiVersion=\"3.0\"");
+    attribute("modelName", FMU_MODEL.identifier);
+    attribute("instantiationToken", FMU_TOKEN);
+    attribute("generationTool", "fascdf build (compiled C)");
+    attribute("variableNamingConvention", "structured");
+    attribute("description", FMU_MODEL.description);
+    attribute("author", FMU_MODEL.author);
+    printf(">\n\t<CoSimulation");
+    attribute("needsExecutionTool", "false");
+    attribute("canBeInstantiatedOnlyOncePerProcess", "false");
+    attribute("canGetAndSetFMUState", "false");
+    attribute("canSerializeFMUState", "false");
+    attribute("modelIdentifier", FMU_MODEL.identifier);
+    attribute("canHandleVariableCommunicationStepSize", "true");
+    attribute("hasEventMode", "false");
+    attribute("providesIntermediateUpdate", "false");
+    printf("/>\n");
+    unit_definitions();
+    log_categories();
+    fmi3_variables();
+    fmi3_structure();
+    printf("</fmiModelDescription>\n");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2 || (strcmp(argv[1], "2") != 0 && strcmp(argv[1], "3") != 0)) {
+        fprintf(stderr, "usage: gen_model_description 2|3 [SOURCE_FILE...]\n");
+        return 2;
+    }
+    fmi_version = atoi(argv[1]);
+    check_table();
+    if (fmi_version == 2) {
+        fmi2_document(argc - 2, argv + 2);
+    } else {
+        fmi3_document();
+    }
+    return ferror(stdout) ? 1 : 0;
+}
