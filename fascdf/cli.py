@@ -6,6 +6,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 from fascdf.errors import UserError
 
@@ -35,17 +36,48 @@ def command_build(args: argparse.Namespace) -> int:
         from fascdf.tools.build.pythonfmu2 import build_all
 
         paths = build_all(out)
-        if not args.no_c:
-            from fascdf.tools.build.compiled import build_c_plant
+    if not args.no_c:
+        from fascdf.tools.build.compiled import build_all_compiled
 
-            try:
-                paths.append(build_c_plant(out))
-            except RuntimeError as error:
-                raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
-                                "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
+        try:
+            paths.extend(build_all_compiled(out, args.fmi))
+        except RuntimeError as error:
+            raise UserError("fascdf build", "compiled blocks", " ".join(str(error).split())[:300],
+                            "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
     return 0
+
+
+def _is_compiled_twin(fmu: Path) -> bool:
+    """X C.fmu beside X.fmu: already the compiled build of a block."""
+    return fmu.stem.endswith("C") and fmu.with_name(f"{fmu.stem[:-1]}.fmu").is_file()
+
+
+def compiled_swaps(scenario: Any, swaps: dict[str, Path]) -> tuple[dict[str, Path], list[str]]:
+    """Every component whose FMU has a compiled twin <Name>C.fmu in the same folder, swapped
+    for it (components the user swapped explicitly keep their FMU), and the components that
+    already run a compiled twin. UserError if there is nothing compiled at all."""
+    found: dict[str, Path] = {}
+    already: list[str] = []
+    looked: list[str] = []
+    for name, component in scenario.components.items():
+        fmu = swaps.get(name, component.fmu)
+        if _is_compiled_twin(fmu):
+            already.append(name)
+            continue
+        if name in swaps:
+            continue
+        twin = fmu.with_name(f"{fmu.stem}C.fmu")
+        looked.append(str(twin))
+        if twin.is_file():
+            found[name] = twin
+    if not found and not already:
+        raise UserError(scenario.path, "--compiled", "no component's FMU has a compiled twin "
+                        f"(looked for {', '.join(looked) or 'nothing: every component is swapped'})",
+                        "run `fascdf build` (or `fascdf build --fmi 3`), which builds ManipulatorC.fmu, "
+                        "CdfObserverC.fmu and FasControllerC.fmu next to the Python FMUs")
+    return found, already
 
 
 def _load(args: argparse.Namespace):
@@ -57,14 +89,21 @@ def _load(args: argparse.Namespace):
         from fascdf.tools.ssp import load_ssp
 
         scenario = load_ssp(path)
-        for value, option, field in ((scenario.stop_time, args.stop_time, "stop time"), (scenario.step, args.step, "step")):
+        for value, option, field in ((scenario.stop_time, args.stop_time, "stop time"),
+                                     (scenario.step, args.step, "step")):
             if not math.isfinite(value) and option is None:
                 raise UserError(path, "ssd:DefaultExperiment", f"the SSP gives no {field}",
                                 f"pass --{field.replace(' ', '-')}")
     else:
         scenario = load_scenario(path)
-    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step,
-                    parse_swaps(args.swap or []))
+    swaps = parse_swaps(args.swap or [])
+    if getattr(args, "compiled", False):
+        compiled, already = compiled_swaps(scenario, swaps)
+        notes = [f"{name} -> {twin}" for name, twin in compiled.items()] + [f"{name} already compiled"
+                                                                             for name in already]
+        print("--compiled: " + ", ".join(notes), file=sys.stderr if getattr(args, "quiet", False) else sys.stdout)
+        swaps.update(compiled)
+    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step, swaps)
 
 
 def command_run(args: argparse.Namespace) -> int:
@@ -153,8 +192,9 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True)
     build = sub.add_parser("build", help="build the FMUs into fmus/")
     build.add_argument("--out", default=None, help="output folder (default fmus/, or fmus/fmi3/ with --fmi 3)")
-    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
-    build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the blocks")
+    build.add_argument("--no-c", action="store_true",
+                       help="skip the compiled blocks (ManipulatorC, CdfObserverC, FasControllerC)")
     build.set_defaults(func=command_build)
     for name, func, text in (("run", command_run, "run a scenario (.toml or .ssp)"),
                              ("explain", command_explain, "print the co-simulation schedule"),
@@ -168,6 +208,10 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--step", type=float, default=None)
         p.add_argument("--swap", action="append", metavar="COMPONENT=PATH.fmu",
                        help="replace a component's FMU (same parameters and connections)")
+        if name in ("run", "explain"):
+            p.add_argument("--compiled", action="store_true",
+                           help="swap every component whose FMU has a compiled twin <Name>C.fmu beside it "
+                                "for that twin")
         if name == "run":
             p.add_argument("--out", default=None, help="results folder (default results/<scenario>/)")
             p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
