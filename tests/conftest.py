@@ -5,6 +5,7 @@ The tests never rely on a previous `fascdf build` and never write into the repos
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -32,3 +33,47 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def fmu_paths(fmu_dir: Path) -> dict[str, Path]:
     """Block name -> absolute path of the built FMU (the paper's three blocks)."""
     return {name: (fmu_dir / f"{name}.fmu").resolve() for name in FMU_NAMES}
+
+
+@pytest.fixture(scope="session")
+def fmu3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Manipulator.fmu, CdfObserver.fmu, FasController.fmu as FMI 3.0 (pythonfmu3), built once."""
+    from fascdf.tools.build.pythonfmu3 import build_all_fmi3
+
+    out_dir = tmp_path_factory.mktemp("fmus3")
+    saved = os.environ.get("FASCDF_BUILD_DIGEST")
+    built = build_all_fmi3(out_dir)
+    assert os.environ.get("FASCDF_BUILD_DIGEST") == saved  # the build runs in subprocesses
+    assert [p.name for p in built] == [f"{n}.fmu" for n in FMU_NAMES]
+    assert all(p.parent == out_dir and p.stat().st_size > 0 for p in built)
+    return out_dir
+
+
+@pytest.fixture(scope="session")
+def compiled_dirs(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
+    """FMI version -> folder with ManipulatorC.fmu, CdfObserverC.fmu, FasControllerC.fmu (c/), built once."""
+    from fascdf.tools.build.compiled import build_all_compiled
+
+    folders = {}
+    for version in (2, 3):
+        out_dir = tmp_path_factory.mktemp(f"compiled{version}")
+        built = build_all_compiled(out_dir, version)
+        assert [p.name for p in built] == [f"{n}C.fmu" for n in FMU_NAMES]
+        folders[version] = out_dir
+    return folders
+
+
+@pytest.fixture(scope="session")
+def python_dirs(fmu_dir: Path, fmu3_dir: Path) -> dict[int, Path]:
+    """FMI version -> folder with the pythonfmu builds of the three blocks."""
+    return {2: fmu_dir, 3: fmu3_dir}
+
+
+@pytest.fixture(scope="session")
+def compiled_trees(tmp_path_factory: pytest.TempPathFactory, python_dirs: dict[int, Path],
+                   compiled_dirs: dict[int, Path]) -> dict[int, Path]:
+    """FMI version -> a folder with fmus/ (both builds of that version) and a copy of scenarios/."""
+    from compiled_support import make_tree
+
+    return {version: make_tree(tmp_path_factory.mktemp(f"tree{version}"), python_dirs[version],
+                               compiled_dirs[version]) for version in (2, 3)}

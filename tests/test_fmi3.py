@@ -1,6 +1,6 @@
 """The FMI 3.0 Co-Simulation versions of the three blocks, and FMI 3 in the master.
 
-The FMI 3 FMUs are built once per session into a pytest folder (fascdf.tools.build.pythonfmu3), the FMI 2
+The FMI 3 FMUs are built once per session (conftest.fmu3_dir, fascdf.tools.build.pythonfmu3), the FMI 2
 ones come from conftest's `fmu_dir`. Checked: fmpy validation, the same variable names and
 interface as FMI 2 (arrays exposed by the master element-wise as W[1,2]), reproducible
 bytes, bit-for-bit the same outputs as FMI 2 when stepped through fmpy, and the paper
@@ -13,7 +13,6 @@ Fatal, after which the process must not call or free that instance again).
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -47,20 +46,6 @@ ARRAYS = {"Manipulator": {"W": (4, 4), "S": (4,), "mu0": (4,)},
 
 Q3_W = [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
 Q3_S = [0.0, 1.0, 1.0]
-
-
-@pytest.fixture(scope="session")
-def fmu3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Manipulator.fmu, CdfObserver.fmu, FasController.fmu as FMI 3.0, built once."""
-    from fascdf.tools.build.pythonfmu3 import build_all_fmi3
-
-    out_dir = tmp_path_factory.mktemp("fmus3")
-    saved = os.environ.get("FASCDF_BUILD_DIGEST")
-    built = build_all_fmi3(out_dir)
-    assert os.environ.get("FASCDF_BUILD_DIGEST") == saved  # the build runs in subprocesses
-    assert [p.name for p in built] == [f"{n}.fmu" for n in FMU_NAMES]
-    assert all(p.parent == out_dir and p.stat().st_size > 0 for p in built)
-    return out_dir
 
 
 # ======================================================================================
