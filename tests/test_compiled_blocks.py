@@ -21,8 +21,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
-
 from compiled_support import (
     BLOCKS,
     COMPONENT_OF,
@@ -34,6 +32,8 @@ from compiled_support import (
     relative_difference,
     replay,
 )
+from scipy.linalg import expm
+
 from observer_fmu.cdf_observer import design_observer
 
 #: The requirement of issue 14: every output of a compiled block within 1e-12 relative of
@@ -138,7 +138,8 @@ def test_initialisation_mode_outputs(python_dirs: dict[int, Path], compiled_dirs
                                      version: int, block: str) -> None:
     parameters, inputs = INITIAL_CASES[block]
     values = {}
-    for label, fmu in (("C", compiled_dirs[version] / f"{block}C.fmu"), ("Python", python_dirs[version] / f"{block}.fmu")):
+    twins = (("C", compiled_dirs[version] / f"{block}C.fmu"), ("Python", python_dirs[version] / f"{block}.fmu"))
+    for label, fmu in twins:
         instance = open_block(fmu, tmp_path, label)
         try:
             instance.call("setupExperiment", None, 0.0, None)
