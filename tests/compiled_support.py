@@ -41,13 +41,13 @@ _COUNTER = itertools.count(1)
 
 
 def make_tree(folder: Path, python_dir: Path, compiled_dir: Path) -> Path:
-    """folder/fmus/ holding both builds (symlinks) and folder/scenarios/ (copies); returns folder."""
+    """folder/fmus/ holding both builds and folder/scenarios/, copied; returns folder. (Copies,
+    not symlinks: scenario paths are resolved, and a compiled twin is looked for beside the
+    resolved file.)"""
     (folder / "fmus").mkdir(parents=True, exist_ok=True)
     for source in (python_dir, compiled_dir):
         for fmu in source.glob("*.fmu"):
-            link = folder / "fmus" / fmu.name
-            if not link.exists():
-                link.symlink_to(fmu.resolve())
+            shutil.copyfile(fmu, folder / "fmus" / fmu.name)
     shutil.copytree(REPO / "scenarios", folder / "scenarios", dirs_exist_ok=True)
     return folder
 

@@ -122,6 +122,19 @@ def test_variable_steps_and_start_time(python_dirs: dict[int, Path], compiled_di
     assert np.all(np.isfinite(compiled)) and np.abs(python).max() > 0.1
 
 
+@pytest.mark.parametrize("shape", ["triangle", "square", "sine", "none"])
+def test_plant_d2_shapes(python_dirs: dict[int, Path], compiled_dirs: dict[int, Path], tmp_path: Path,
+                         shape: str) -> None:
+    parameters = {"d2_shape": shape, "d2_amplitude": 1.5, "d2_frequency": 3.0}
+    steps = [(k * 1e-3, 1e-3) for k in range(1000)]
+    inputs, outputs = SYNTHETIC["Manipulator"][1], ["y", "y_dot", "d1", "d2"]
+    compiled = drive(compiled_dirs[2] / "ManipulatorC.fmu", tmp_path, parameters, steps, inputs, outputs)
+    python = drive(python_dirs[2] / "Manipulator.fmu", tmp_path, parameters, steps, inputs, outputs)
+    for j, name in enumerate(outputs):
+        assert relative_difference(compiled[:, j], python[:, j]) <= RELATIVE_TOLERANCE, name
+    assert (np.abs(python[:, 3]).max() > 1.0) == (shape != "none")
+
+
 # --------------------------------------------------------------------------------------
 # Initialisation mode: outputs follow the parameters and inputs as they are set
 # --------------------------------------------------------------------------------------

@@ -49,6 +49,11 @@ INVALID: list[tuple[str, dict[str, Any], str]] = [
     ("Manipulator", {"d2_shape": "sawtooth"}, "d2_shape must be one of triangle, square, sine, none, got 'sawtooth'"),
     ("Manipulator", {"d2_frequency": 0.0}, "d2_frequency must be > 0 [Hz], got 0.0"),
     ("Manipulator", {"max_substep": -1e-4}, "max_substep must be > 0 [s], got -0.0001"),
+    ("Manipulator", {"max_substep": math.nan}, "max_substep must be finite, got nan"),
+    ("Manipulator", {"y0": math.inf}, "y0 must be finite, got inf"),
+    ("Manipulator", {"q": 3, "W[3,3]": math.inf}, "W[3,3] must be finite, got inf"),
+    ("Manipulator", {"d2_amplitude": -1.0}, "d2_amplitude must be >= 0, got -1.0"),
+    ("Manipulator", {"d2_shape": ""}, "d2_shape must be one of triangle, square, sine, none, got ''"),
 ]
 
 
@@ -94,6 +99,22 @@ def test_every_problem_is_reported_at_once(compiled_dirs: dict[int, Path], tmp_p
             "CdfObserverC: invalid parameters: alpha must be a finite number >= 1 (Section 3), got 0.5; "
             "a (rotational inertia) must be > 0, got 0.0; q must be an integer from 1 to 4, got 9; "
             "input_hold must be one of extrapolate, zoh, got 'x'")
+    finally:
+        instance.free()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("block", ["Manipulator", "CdfObserver"])
+def test_entries_outside_the_q_block_are_not_checked(compiled_dirs: dict[int, Path], tmp_path: Path, version: int,
+                                                     block: str) -> None:
+    """Only the leading q x q block of W and the first q entries of S (and mu0) are used."""
+    extra = {"mu0[3]": math.nan} if block == "Manipulator" else {}
+    instance = open_block(compiled_fmu(compiled_dirs, version, block), tmp_path)
+    try:
+        initialise(instance, {"q": 2, "W[3,3]": math.nan, "S[4]": math.inf, **extra})
+        instance.do_step(0.0, 1e-3)
+        outputs = [n for n, v in instance.interface.variables.items() if v.causality == "output"]
+        assert all(math.isfinite(float(instance.get_value(n))) for n in outputs)
     finally:
         instance.free()
 
@@ -184,6 +205,36 @@ def test_wrong_token_is_refused(compiled_dirs: dict[int, Path], tmp_path: Path, 
     with pytest.raises(FmiCallError) as failure:
         open_instance(interface, "wrong_token", tmp_path)
     assert "does not match this FMU's" in failure.value.messages[-1]
+
+
+def test_fmi2_status_queries_and_model_exchange(compiled_dirs: dict[int, Path], tmp_path: Path) -> None:
+    from fmpy.fmi2 import fmi2CallbackFunctions
+
+    instance = open_block(compiled_fmu(compiled_dirs, 2, "Manipulator"), tmp_path)
+    try:
+        initialise(instance, {})
+        for k in range(4):
+            instance.do_step(k * 1e-3, 1e-3)
+        assert instance._fmu.getRealStatus(2) == 4e-3            # fmi2LastSuccessfulTime
+        assert not instance._fmu.getBooleanStatus(3)             # fmi2Terminated
+        assert raw_status(instance._fmu.getStatus, 0) == DISCARD  # fmi2DoStepStatus: no asynchronous step
+        instance.do_step(4e-3, 1e-3)                             # and the instance goes on
+    finally:
+        instance.free()
+    me = open_block(compiled_fmu(compiled_dirs, 2, "Manipulator"), tmp_path)
+    try:
+        component = me._fmu.fmi2Instantiate(b"me", 0, me.interface.guid.encode(), b"",
+                                            ctypes.byref(fmi2CallbackFunctions()), 0, 0)  # fmi2ModelExchange
+        assert not component  # Co-Simulation only
+    finally:
+        me.free()
+    fmi3 = open_block(compiled_fmu(compiled_dirs, 3, "Manipulator"), tmp_path)
+    try:
+        instantiate = fmi3._fmu.dll.fmi3InstantiateModelExchange
+        instantiate.restype = ctypes.c_void_p
+        assert instantiate(b"me", fmi3.interface.guid.encode(), b"", False, False, None, None) is None
+    finally:
+        fmi3.free()
 
 
 # ======================================================================================
