@@ -232,7 +232,8 @@ def test_fmi2_status_queries_and_model_exchange(compiled_dirs: dict[int, Path], 
     try:
         instantiate = fmi3._fmu.dll.fmi3InstantiateModelExchange
         instantiate.restype = ctypes.c_void_p
-        assert instantiate(b"me", fmi3.interface.guid.encode(), b"", False, False, None, None) is None
+        no_logger = instantiate.argtypes[6]() if instantiate.argtypes else None  # a NULL callback
+        assert instantiate(b"me", fmi3.interface.guid.encode(), b"", False, False, None, no_logger) is None
     finally:
         fmi3.free()
 
