@@ -6,7 +6,7 @@ recorded outputs at every communication point: equal to 1e-12 relative (max |dif
 over the run / max |signal|), which is the requirement; what is measured is printed
 (run with -s) and written in c/README.md. The quick tier replays 2 s of paper_sim_d2 (both
 FMI versions), 1 s of the q = 3 case and of paper_exp_case2 with a zero-order hold; the slow
-tier replays the whole 30 s.
+tier replays the whole 30 s (FMI 2).
 
 Also: synthetic inputs over variable steps and a start time other than 0, initialisation
 mode, the observer's gain against the Python design (q = 1..4) and the paper's values, and
@@ -79,11 +79,10 @@ def test_replay_case2_with_zero_order_hold(compiled_trees: dict[int, Path], tmp_
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("block", BLOCKS)
-def test_replay_of_the_whole_paper_run(compiled_trees: dict[int, Path], tmp_path: Path, version: int,
-                                       block: str) -> None:
-    assert_replay_agrees(compiled_trees[version], version, block, "paper_sim_d2", tmp_path)
+def test_replay_of_the_whole_paper_run(compiled_trees: dict[int, Path], tmp_path: Path, block: str) -> None:
+    """30 s at 1e-4 s, FMI 2 (the FMI 3 binaries run the same code: 2 s in the quick tier)."""
+    assert_replay_agrees(compiled_trees[2], 2, block, "paper_sim_d2", tmp_path)
 
 
 # --------------------------------------------------------------------------------------
