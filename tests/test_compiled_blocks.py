@@ -85,6 +85,54 @@ def test_replay_of_the_whole_paper_run(compiled_trees: dict[int, Path], tmp_path
     assert_replay_agrees(compiled_trees[2], 2, block, "paper_sim_d2", tmp_path)
 
 
+def test_why_the_observer_needs_a_correctly_rounded_propagator(compiled_trees: dict[int, Path]) -> None:
+    """The finding behind la_expm's long double (c/cdf_observer/README.md), shown on the Python
+    block itself over 2 s of the paper run: one-ulp changes of the propagator Ad move the
+    estimates by more than the 1e-12 the compiled block must meet, while swapping SciPy's
+    discretisation for the correctly rounded one moves them by far less."""
+    mpmath = pytest.importorskip("mpmath")
+    from fascdf_common.manipulator import ManipulatorParameters
+    from observer_fmu.cdf_observer import ManipulatorObserver
+
+    system, result, _ = cached_run(compiled_trees[2], "paper_sim_d2", stop_time=2.0)
+    ys, us, h = result.signals["plant.y"][:-1], result.signals["controller.u"][:-1], system.step
+
+    def estimates(adjust: Any) -> np.ndarray:
+        observer = ManipulatorObserver(ManipulatorParameters(), [[0.0, 1.0], [-1.0, 0.0]], [0.0, 1.0], h, alpha=2.0)
+        observer.reset(ys[0])
+        adjust(observer)
+        out = np.empty((len(ys), 4))
+        for k, (y, u) in enumerate(zip(ys, us, strict=True)):
+            observer.step(y, u)
+            out[k] = observer.state
+        return out
+
+    def one_ulp(observer: Any) -> None:
+        rng = np.random.default_rng(7)
+        observer._Ad = [[float(v + rng.integers(-1, 2) * np.spacing(abs(v))) for v in row] for row in observer._Ad]
+
+    def correctly_rounded(observer: Any) -> None:
+        mpmath.mp.prec = 256
+        A, n = observer.design.error_matrix, observer.design.n
+        block = np.zeros((3 * n, 3 * n))
+        block[:n, :n], block[:n, n:2 * n], block[n:2 * n, 2 * n:] = A * h, np.eye(n) * h, np.eye(n)
+        exact = mpmath.expm(mpmath.matrix(block.tolist()))
+        E = np.array([[float(exact[i, j]) for j in range(3 * n)] for i in range(n)])
+        Ad, B0, B1 = E[:, :n], E[:, n:2 * n], E[:, 2 * n:]
+        c_y = observer.design.L.copy()
+        c_y[0] -= observer.params.damping_ratio
+        observer._Ad = [[float(v) for v in row] for row in Ad]
+        observer._b0y, observer._b02 = [float(v) for v in B0 @ c_y], [float(v) for v in B0[:, 1]]
+        observer._b1y, observer._b12 = [float(v) for v in B1 @ c_y], [float(v) for v in B1[:, 1]]
+
+    scipy_run = estimates(lambda observer: None)
+    shifts = {label: max(relative_difference(run[:, j], scipy_run[:, j]) for j in range(4))
+              for label, run in (("one ulp", estimates(one_ulp)), ("correctly rounded", estimates(correctly_rounded)))}
+    print(f"\nPython observer, 2 s of the paper run, estimates moved by: {shifts}")
+    assert shifts["one ulp"] > RELATIVE_TOLERANCE
+    assert shifts["correctly rounded"] < RELATIVE_TOLERANCE / 10
+
+
 # --------------------------------------------------------------------------------------
 # Synthetic inputs: variable steps, a start time other than 0
 # --------------------------------------------------------------------------------------
@@ -258,3 +306,38 @@ def test_expm_is_correctly_rounded(compiled_dirs: dict[int, Path], tmp_path: Pat
     E = plant_propagator(compiled_dirs[2] / "ManipulatorC.fmu", tmp_path, W, dt)
     assert np.all(np.abs(E - exact) <= np.spacing(np.abs(exact))), (label, E - exact)
     assert np.abs(E - expm(W * dt)).max() / np.abs(exact).max() <= 4e-13
+
+
+def test_expm_of_the_observer_hold_blocks_is_correctly_rounded(tmp_path: Path) -> None:
+    """c/common/linalg.c's la_expm on the 3n x 3n blocks the observer discretises (n = 4 and 6,
+    the paper's alphas and steps), called directly: within one ulp of a 200-bit reference in
+    every entry that matters (Ad, B0, B1), in practice identical to the correctly rounded value."""
+    import ctypes
+    import subprocess
+
+    from fascdf.tools.build import compiled
+
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.prec = 200
+    library = tmp_path / "liblinalg.so"
+    flags = [f for f in compiled.LIBRARY_FLAGS if f != "-fvisibility=hidden"]
+    done = subprocess.run([*compiled.find_compiler(), *flags, str(compiled.COMMON_DIR / "linalg.c"), "-o", str(library),
+                           "-lm"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    la = ctypes.CDLL(str(library))
+    work = ctypes.create_string_buffer(64 * 1024)  # la_workspace (about 36 KB)
+    inexact = 0
+    for alpha, h, W, S in ((2.0, 1e-4, [[0, 1], [-1, 0]], [0, 1]), (1.5, 1e-3, [[0, 1], [-1, 0]], [0, 1]),
+                           (2.0, 1e-4, [[0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 2], [0, 0, -2, 0]], [0, 1, 0, 1])):
+        A = design_observer(2, W, S, alpha=alpha).error_matrix
+        n = A.shape[0]
+        block = np.zeros((3 * n, 3 * n))
+        block[:n, :n], block[:n, n:2 * n], block[n:2 * n, 2 * n:] = A * h, np.eye(n) * h, np.eye(n)
+        E = np.empty_like(block)
+        assert la.la_expm(3 * n, block.ctypes.data_as(ctypes.c_void_p), E.ctypes.data_as(ctypes.c_void_p), work) == 0
+        exact_mp = mpmath.expm(mpmath.matrix(block.tolist()))
+        exact = np.array([[float(exact_mp[i, j]) for j in range(3 * n)] for i in range(n)])
+        top = E[:n]
+        assert np.all(np.abs(top - exact) <= np.spacing(np.abs(exact))), (alpha, h, n)
+        inexact += int(np.sum(top != exact))
+    print(f"\nla_expm on the hold blocks: {inexact} entries not correctly rounded")
