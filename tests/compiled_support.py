@@ -40,6 +40,17 @@ Q3_OVERRIDES = {"plant.q": "3", "plant.S[3]": "1.0", "plant.mu0[3]": "0.5",
 _COUNTER = itertools.count(1)
 
 
+def have_compiler() -> bool:
+    """A C compiler is there ($CC or cc): the compiled blocks can be built."""
+    from fascdf.tools.build.compiled import find_compiler
+
+    try:
+        find_compiler()
+    except RuntimeError:
+        return False
+    return True
+
+
 def make_tree(folder: Path, python_dir: Path, compiled_dir: Path) -> Path:
     """folder/fmus/ holding both builds and folder/scenarios/, copied; returns folder. (Copies,
     not symlinks: scenario paths are resolved, and a compiled twin is looked for beside the

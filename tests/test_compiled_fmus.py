@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from compiled_support import BLOCKS, REPO, drive
+from compiled_support import BLOCKS, REPO, drive, have_compiler
 from fmpy import read_model_description
 from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
@@ -33,15 +33,7 @@ SECTIONS = ("UnitDefinitions", "LogCategories", "ModelVariables", "ModelStructur
 SUBPROCESS_TIMEOUT = 300
 
 
-def _have_compiler() -> bool:
-    try:
-        compiled.find_compiler()
-    except RuntimeError:
-        return False
-    return True
-
-
-pytestmark = pytest.mark.skipif(not _have_compiler(), reason="no C compiler ($CC or cc)")
+pytestmark = pytest.mark.skipif(not have_compiler(), reason="no C compiler ($CC or cc)")
 
 
 def fmu_of(compiled_dirs: dict[int, Path], version: int, block: str) -> Path:

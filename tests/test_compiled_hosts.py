@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from compiled_support import BLOCKS, drive, relative_difference
+from compiled_support import BLOCKS, drive, have_compiler, relative_difference
 from fmpy import read_model_description
 
 from fascdf.tools.build import compiled
@@ -41,15 +41,7 @@ CONSTANT_INPUTS = {"Manipulator": {}, "CdfObserver": {"y": 0.3}, "FasController"
 REFUSED = {"Manipulator": ("a", "0.0"), "CdfObserver": ("alpha", "0.5"), "FasController": ("r", "0.5")}
 
 
-def _have_compiler() -> bool:
-    try:
-        compiled.find_compiler()
-    except RuntimeError:
-        return False
-    return True
-
-
-pytestmark = pytest.mark.skipif(not (_have_compiler() and sys.platform.startswith("linux")),
+pytestmark = pytest.mark.skipif(not (have_compiler() and sys.platform.startswith("linux")),
                                 reason="needs a C compiler on Linux")
 
 

@@ -8,18 +8,17 @@
 #include "config.h"
 #include "fmu_model.h"
 #include "fmu_text.h"
+#include "manipulator_interface.h"
 #include "observer_core.h"
+
+MANIPULATOR_PHYSICAL_PARAMETERS_IN_ORDER;
 
 static void read_parameters(fmu_instance *c, ob_parameters *p)
 {
     const double *W = fmu_reals(c, V_W), *S = fmu_reals(c, V_S);
     int i, j;
     p->alpha = *fmu_reals(c, V_alpha);
-    p->physical.a = *fmu_reals(c, V_a);
-    p->physical.sigma = *fmu_reals(c, V_sigma);
-    p->physical.M = *fmu_reals(c, V_M);
-    p->physical.g = *fmu_reals(c, V_g);
-    p->physical.l = *fmu_reals(c, V_l);
+    p->physical = manipulator_physical_parameters(c, V_a);
     p->q = fmu_integer(c, V_q);
     for (i = 0; i < Q_MAX; ++i) {
         for (j = 0; j < Q_MAX; ++j) {

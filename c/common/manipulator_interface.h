@@ -9,6 +9,7 @@
 #define FASCDF_MANIPULATOR_INTERFACE_H
 
 #include "fmu_table.h"
+#include "manipulator_parameters.h"
 
 /* Largest disturbance model carried; q selects the leading q x q block of W. */
 #define Q_MAX 4
@@ -38,5 +39,22 @@
     [V_mu0] = FMU_REAL_VECTOR_PARAMETER("mu0", Q_MAX, FMU_STARTS(1.0, -1.0, 0.0, 0.0),            \
                                         "Exosystem initial state mu(0); the first q entries are used", \
                                         "Exosystem initial state mu(0), entry %d")
+
+/* a, sigma, M, g, l from their five consecutive table entries, the first (a) at `first`
+   (MANIPULATOR_PHYSICAL_PARAMETERS_IN_ORDER checks the order at compile time). */
+#define MANIPULATOR_PHYSICAL_PARAMETERS_IN_ORDER                                                   \
+    typedef char physical_parameters_in_order[(V_sigma == V_a + 1 && V_M == V_a + 2 && V_g == V_a + 3    \
+                                               && V_l == V_a + 4) ? 1 : -1]
+
+static inline mp_physical manipulator_physical_parameters(fmu_instance *c, int first)
+{
+    mp_physical p;
+    p.a = *fmu_reals(c, first);
+    p.sigma = *fmu_reals(c, first + 1);
+    p.M = *fmu_reals(c, first + 2);
+    p.g = *fmu_reals(c, first + 3);
+    p.l = *fmu_reals(c, first + 4);
+    return p;
+}
 
 #endif

@@ -11,15 +11,14 @@
 #include "controller_core.h"
 #include "fmu_model.h"
 #include "fmu_text.h"
+#include "manipulator_interface.h"
+
+MANIPULATOR_PHYSICAL_PARAMETERS_IN_ORDER;
 
 static void read_parameters(fmu_instance *c, fc_parameters *p)
 {
     p->r = *fmu_reals(c, V_r);
-    p->physical.a = *fmu_reals(c, V_a);
-    p->physical.sigma = *fmu_reals(c, V_sigma);
-    p->physical.M = *fmu_reals(c, V_M);
-    p->physical.g = *fmu_reals(c, V_g);
-    p->physical.l = *fmu_reals(c, V_l);
+    p->physical = manipulator_physical_parameters(c, V_a);
     p->ref_amplitude = *fmu_reals(c, V_ref_amplitude);
     p->ref_omega = *fmu_reals(c, V_ref_omega);
 }

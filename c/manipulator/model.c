@@ -7,17 +7,16 @@
 #include "config.h"
 #include "fmu_model.h"
 #include "fmu_text.h"
+#include "manipulator_interface.h"
 #include "manipulator_core.h"
+
+MANIPULATOR_PHYSICAL_PARAMETERS_IN_ORDER;
 
 static void read_parameters(fmu_instance *c, mc_parameters *p)
 {
     const double *W = fmu_reals(c, V_W), *S = fmu_reals(c, V_S), *mu0 = fmu_reals(c, V_mu0);
     int i, j;
-    p->physical.a = *fmu_reals(c, V_a);
-    p->physical.sigma = *fmu_reals(c, V_sigma);
-    p->physical.M = *fmu_reals(c, V_M);
-    p->physical.g = *fmu_reals(c, V_g);
-    p->physical.l = *fmu_reals(c, V_l);
+    p->physical = manipulator_physical_parameters(c, V_a);
     p->y0 = *fmu_reals(c, V_y0);
     p->y_dot0 = *fmu_reals(c, V_y_dot0);
     p->q = fmu_integer(c, V_q);
