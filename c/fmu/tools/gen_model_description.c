@@ -169,6 +169,20 @@ static void log_categories(void)
     printf("\t<DefaultExperiment startTime=\"0.0\" stopTime=\"30.0\" stepSize=\"0.0001\"/>\n");
 }
 
+/* The XML declaration, the root element's attributes and the start of <CoSimulation. */
+static void document_start(void)
+{
+    printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    printf("<fmiModelDescription fmiVersion=\"%d.0\"", fmi_version);
+    attribute("modelName", FMU_MODEL.identifier);
+    attribute(fmi_version == 2 ? "guid" : "instantiationToken", FMU_TOKEN);
+    attribute("generationTool", "fascdf build (compiled C)");
+    attribute("variableNamingConvention", "structured");
+    attribute("description", FMU_MODEL.description);
+    attribute("author", FMU_MODEL.author);
+    printf(">\n\t<CoSimulation");
+}
+
 /* ---------------------------------------------------------------------------------- FMI 2 */
 
 static void fmi2_variables(void)
@@ -266,15 +280,7 @@ static void fmi2_structure(void)
 static void fmi2_document(int n_sources, char **sources)
 {
     int k;
-    printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
-    printf("<fmiModelDescription fmiVersion=\"2.0\"");
-    attribute("modelName", FMU_MODEL.identifier);
-    attribute("guid", FMU_TOKEN);
-    attribute("generationTool", "fascdf build (compiled C)");
-    attribute("variableNamingConvention", "structured");
-    attribute("description", FMU_MODEL.description);
-    attribute("author", FMU_MODEL.author);
-    printf(">\n\t<CoSimulation");
+    document_start();
     attribute("needsExecutionTool", "false");
     attribute("canHandleVariableCommunicationStepSize", "true");
     attribute("canInterpolateInputs", "false");
@@ -387,15 +393,7 @@ static void fmi3_structure(void)
 
 static void fmi3_document(void)
 {
-    printf("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
-    printf("<fmiModelDescription fmiVersion=\"3.0\"");
-    attribute("modelName", FMU_MODEL.identifier);
-    attribute("instantiationToken", FMU_TOKEN);
-    attribute("generationTool", "fascdf build (compiled C)");
-    attribute("variableNamingConvention", "structured");
-    attribute("description", FMU_MODEL.description);
-    attribute("author", FMU_MODEL.author);
-    printf(">\n\t<CoSimulation");
+    document_start();
     attribute("needsExecutionTool", "false");
     attribute("canBeInstantiatedOnlyOncePerProcess", "false");
     attribute("canGetAndSetFMUState", "false");
