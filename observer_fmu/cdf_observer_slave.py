@@ -99,21 +99,22 @@ class CdfObserver(BlockSlave):
                 pass  # reported at exitInitializationMode
 
     def _core_for(self, step_size: float) -> ManipulatorObserver:
+        """The core discretised for step_size (kept for a step size equal to 1e-12 relative)."""
         core = self.core
-        if core is None or not math.isclose(core.h, step_size, rel_tol=1e-12):
-            fresh = ManipulatorObserver(h=step_size, **self._build)
-            if core is not None:  # a new step size keeps the estimate and the last sample
-                fresh.state, fresh.previous_y, fresh.y_end = core.state, core.previous_y, core.y_end
-            else:
-                fresh.reset(float(self.values["y"]))
-            self.core = core = fresh
+        if core is None:
+            core = self.core = ManipulatorObserver(h=step_size, **self._build)
+            core.reset(float(self.values["y"]))
+        elif not math.isclose(core.h, step_size, rel_tol=1e-12):
+            core.set_sampling_period(step_size)  # a new step size keeps the estimate and the last sample
         return core
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if not self.inputs_finite(current_time):
             return False
         values = self.values
-        core = self._core_for(step_size)
+        core = self.core
+        if core is None or step_size != core.h:
+            core = self._core_for(step_size)
         core.step(float(values["y"]), float(values["u"]))
         state = core.state
         values["z1_hat"], values["z2_hat"] = state[0], state[1]
@@ -121,7 +122,7 @@ class CdfObserver(BlockSlave):
             values[name] = mu
         values["d1_hat"] = core.d1_hat
         values["y_dot_hat"] = core.y_dot_hat
-        if not all(math.isfinite(v) for v in state):
+        if not all(map(math.isfinite, state)):
             self.fail(f"estimate became non-finite at t = {current_time + step_size}")
             return False
         return True
