@@ -87,12 +87,14 @@ def test_replay_of_the_whole_paper_run(compiled_trees: dict[int, Path], tmp_path
 
 def test_why_the_observer_needs_a_correctly_rounded_propagator(compiled_trees: dict[int, Path]) -> None:
     """The finding behind la_expm's long double (c/cdf_observer/README.md), shown on the Python
-    block itself over 2 s of the paper run: one-ulp changes of the propagator Ad move the
+    observer over 2 s of the paper run: one-ulp changes of the propagator Ad move the
     estimates by more than the 1e-12 the compiled block must meet, while swapping SciPy's
-    discretisation for the correctly rounded one moves them by far less."""
+    discretisation for the correctly rounded one moves them by far less. (ReferenceObserver
+    is the Python block's numerics, bit for bit, with its matrices as plain attributes.)"""
     mpmath = pytest.importorskip("mpmath")
+    from reference_cores import ReferenceObserver as ManipulatorObserver
+
     from fascdf_common.manipulator import ManipulatorParameters
-    from observer_fmu.cdf_observer import ManipulatorObserver
 
     system, result, _ = cached_run(compiled_trees[2], "paper_sim_d2", stop_time=2.0)
     ys, us, h = result.signals["plant.y"][:-1], result.signals["controller.u"][:-1], system.step
