@@ -43,7 +43,7 @@ def linux_binary(fmu: Path) -> bytes:
 def scenario_copy(fmu_dir: Path, folder: Path) -> Path:
     text = (PROJECT_ROOT / "scenarios" / "paper_sim_d2.toml").read_text()
     target = folder / "paper_sim_d2.toml"
-    target.write_text(text.replace('"../fmus/', f'"{fmu_dir.as_posix()}/'))
+    target.write_text(text.replace('"{fmus}/', f'"{fmu_dir.as_posix()}/'))
     return target
 
 

@@ -43,8 +43,16 @@ def load_system(args: argparse.Namespace) -> Any:
                                 f"pass --{field.replace(' ', '-')}")
     else:
         scenario = load_scenario(path)
-    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step,
-                    parse_swaps(args.swap or []))
+    swaps = parse_swaps(args.swap or [])
+    if getattr(args, "compiled", False):
+        from fascdf.sim.compiled_twins import compiled_swaps
+
+        compiled, already = compiled_swaps(scenario, swaps)
+        notes = [f"{name} -> {twin}" for name, twin in compiled.items()] + [f"{name} already compiled"
+                                                                             for name in already]
+        print("--compiled: " + ", ".join(notes), file=sys.stderr if getattr(args, "quiet", False) else sys.stdout)
+        swaps.update(compiled)
+    return assemble(scenario, parse_overrides(args.set or []), args.stop_time, args.step, swaps)
 
 
 def command_build(args: argparse.Namespace) -> int:
@@ -74,13 +82,13 @@ def command_build(args: argparse.Namespace) -> int:
         raise UserError("fascdf build", "--runtime fascdf", " ".join(str(error).split())[:300],
                         "install a C compiler (cc) or point $CC at one, or pass --runtime pythonfmu to keep "
                         "pythonfmu's own binary") from None
-    if args.fmi != 3 and not args.no_c:
-        from fascdf.tools.build.compiled import build_c_plant
+    if not args.no_c:
+        from fascdf.tools.build.compiled import build_all_compiled
 
         try:
-            paths.append(build_c_plant(out))
+            paths.extend(build_all_compiled(out, args.fmi))
         except RuntimeError as error:
-            raise UserError("fascdf build", "ManipulatorC.fmu", " ".join(str(error).split())[:300],
+            raise UserError("fascdf build", "compiled blocks", " ".join(str(error).split())[:300],
                             "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
@@ -164,8 +172,9 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     build.add_argument("--out", default=None, metavar="DIR",
                        help="output folder (default: the project's fmus/, or fmus/fmi3/ with --fmi 3; "
                             "FASCDF_FMU_DIR if set)")
-    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the Python blocks")
-    build.add_argument("--no-c", action="store_true", help="skip the compiled C plant (ManipulatorC.fmu)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of the blocks")
+    build.add_argument("--no-c", action="store_true",
+                       help="skip the compiled blocks (ManipulatorC, CdfObserverC, FasControllerC)")
     build.add_argument("--runtime", choices=("fascdf", "pythonfmu"), default="fascdf",
                        help="native library of the Python FMUs: fascdf's own (c/pythonfmu_runtime, default) or "
                             "the one pythonfmu ships")
@@ -185,6 +194,10 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     explain = sub.add_parser("explain", help="print the co-simulation schedule and why")
     add_scenario_options(explain)
     explain.set_defaults(func=command_explain)
+    for command in (run, explain):
+        command.add_argument("--compiled", action="store_true",
+                             help="swap every component whose FMU has a compiled twin <Name>C.fmu beside it "
+                                  "for that twin")
 
     export = sub.add_parser("export-ssp", help="write the scenario as an SSP 1.0 archive")
     add_scenario_options(export)

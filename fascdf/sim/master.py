@@ -144,7 +144,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
                     instance.do_step(t, h)
                     instance.get_reals(plan.out_vrs, plan.out_values, plan.n_out)
                 except FmiCallError as failure:
-                    raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
+                    raise SimulationError(instance.name, "", t,
+                                          f"{failure.function} failed ({_messages(failure)})") from None
                 out = plan.out_values[:]
                 if out and (not math.isfinite(sum(out)) or max(out) > plan.limit or min(out) < -plan.limit):
                     _check_bounds(system, plan.output_names, out, plan.bounds, 0, len(out), t + h, instance.name)
@@ -315,7 +316,8 @@ def _initialise(system: System, instances: dict[str, InstanceBase], slot_of: dic
             instances[name].call("exitInitializationMode")
             read_outputs(name)
     except FmiCallError as failure:
-        raise SimulationError(failure.instance, "", start, f"{failure.function} failed ({_messages(failure)})") from None
+        raise SimulationError(failure.instance, "", start,
+                              f"{failure.function} failed ({_messages(failure)})") from None
 
 
 def _check_bounds(system: System, names: list, values: list[float], bounds: list[float], first: int, end: int,
