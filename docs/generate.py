@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-DOCUMENTS = ("README.md", "docs/*.md", "benchmarks/README.md", "rig_fmu/README.md", "c/README.md")
+DOCUMENTS = ("README.md", "docs/*.md", "benchmarks/README.md", "rig_fmu/README.md", "c/README.md", "c/*/README.md",
+             "plant_fmu/README.md", "observer_fmu/README.md", "controller_fmu/README.md")
 BLOCK = re.compile(r"(<!-- BEGIN GENERATED (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END GENERATED (?P=name) -->)",
                    re.S)
 INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
@@ -49,6 +50,12 @@ def upper(value: float, digits: int = 2) -> str:
     """A bound above value with `digits` significant digits (rounded up, for "below ..." text)."""
     exponent = math.floor(math.log10(abs(value))) - digits + 1
     return sig(math.ceil(value / 10.0 ** exponent) * 10.0 ** exponent, digits)
+
+
+def signed(value: float, digits: int = 2) -> str:
+    """value in scientific form with its sign: +2.1e-4."""
+    mantissa, exponent = f"{value:+.{digits - 1}e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
 
 
 def percent(value: float) -> str:
@@ -238,7 +245,74 @@ def runtime_calls() -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- builds and other masters (c/README.md, docs/ssp.md, docs/use-in-...) -----------------------
+AGREEMENT = "docs/data/tool_agreement.json"   # docs/data/make_tool_agreement.py
+
+
+def compiled_replay() -> str:
+    replay = load(AGREEMENT)["compiled_replay"]
+    lines = ["| block | worst output | max \\|difference\\| / max \\|signal\\| | the other outputs |",
+             "|---|---|---|---|"]
+    for block, outputs in replay.items():
+        worst = max(outputs, key=outputs.get)
+        others = ", ".join(f"{name} {sig(value, 2)}" for name, value in outputs.items() if name != worst)
+        lines.append(f"| {block} | {worst if outputs[worst] else '-'} | {sig(outputs[worst], 2)} | {others} |")
+    return "\n".join(lines) + "\n"
+
+
+def compiled_system() -> str:
+    system = load(AGREEMENT)["compiled_system"]
+    lines = ["| scenario | " + " | ".join(INDEXES) + " |", "|---|---|---|---|---|"]
+    for name, deviations in system.items():
+        lines.append(f"| `{name}` | " + " | ".join(sig(deviations[k], 2) for k in INDEXES) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compiled_summary() -> str:
+    document = load(AGREEMENT)
+    worst_output = max(v for outputs in document["compiled_replay"].values() for v in outputs.values())
+    worst_index = max(abs(v) for deviations in document["compiled_system"].values() for v in deviations.values())
+    return (f"The compiled builds agree with the pythonfmu ones within {upper(worst_output)} relative on every "
+            f"output over the paper run and within {upper(worst_index)} on the indexes ({AGREEMENT}).\n")
+
+
+def ssp_agreement() -> str:
+    ssp = load(AGREEMENT)["ssp"]
+    labels = {"fmpy_simulate_ssp": "`fmpy.ssp.simulate_ssp`",
+              "libcosim": "OSP libcosim (`libcosimpy`, `CosimExecution.from_ssp_file`)"}
+    lines = ["| master | " + " | ".join(INDEXES) + " |", "|---|---|---|---|---|"]
+    for key, label in labels.items():
+        lines.append(f"| {label} | " + " | ".join(signed(ssp[key][k]) for k in INDEXES) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def observer_input_hold() -> str:
+    holds = load("docs/data/paper_results.json")["input_hold"]
+    lines = ["| input_hold | step [s] | max \\|delta\\| [rad/s] | max \\|d1 - d1_hat\\| [rad/s^2] |",
+             "|---|---|---|---|"]
+    for entry in holds.values():
+        tail = entry["tail_5s_max_abs"]
+        lines.append(f"| `{entry['hold']}` | {entry['step']:g} | {sig(tail['delta'], 2)} | {sig(tail['d1'], 2)} |")
+    return "\n".join(lines) + "\n"
+
+
+def sweep_throughput() -> str:
+    name, document = newest("sweep_throughput-*.json")
+    rows = document["rows"]
+    lines = ["| workers | runs | wall time [s] | runs per minute |", "|---|---|---|---|"]
+    lines += [f"| {r['workers']} | {r['runs']} | {r['wall_s']:.1f} | {r['runs_per_minute']:.1f} |" for r in rows]
+    lines += ["", f"2 workers against 1: {document['speedup_2_over_1']:.2f}x, load average "
+              f"{document['load_average'][0]:.1f} ([`{name}`](../{name}))."]
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS: dict[str, Callable[[], str]] = {
+    "compiled-replay": compiled_replay,
+    "compiled-system": compiled_system,
+    "compiled-summary": compiled_summary,
+    "ssp-agreement": ssp_agreement,
+    "observer-input-hold": observer_input_hold,
+    "sweep-throughput": sweep_throughput,
     "bench-table": bench_table,
     "bench-profile": bench_profile,
     "results-indexes": results_indexes,

@@ -106,8 +106,9 @@ def test_fmpy_ssp_master_agrees_within_its_jacobi_delay(exported: tuple[Path, Pa
               "rmse_delta": rms(get("plant.y_dot") - get("observer.y_dot_hat")),
               "rmse_d1": rms(get("plant.d1") - get("observer.d1_hat")),
               "G_u": STEP * float(np.sum(np.square(get("controller.u"))))}
-    # measured over 2 s: 2.1e-4, 5.2e-4, 3.8e-5 and 2.9e-3 relative (docs/ssp.md); bounds at twice that
-    for key, bound in (("rmse_beta", 5e-4), ("rmse_delta", 1e-3), ("rmse_d1", 1e-4), ("G_u", 6e-3)):
+    # measured over 2 s (docs/data/tool_agreement.json): 2.05e-4, 5.20e-4, 3.79e-5 and 2.94e-3
+    # relative; the bounds are a quarter above
+    for key, bound in (("rmse_beta", 2.6e-4), ("rmse_delta", 6.5e-4), ("rmse_d1", 4.8e-5), ("G_u", 3.7e-3)):
         assert abs(theirs[key] - our_indexes[key]) / our_indexes[key] < bound, key
     assert theirs["rmse_beta"] != our_indexes["rmse_beta"]  # a different algorithm, not a copy of ours
 
@@ -124,11 +125,12 @@ def test_libcosim_runs_the_exported_system(exported: tuple[Path, Path], our_inde
                                capture_output=True, text=True, timeout=600)
     assert completed.returncode == 0, completed.stdout + completed.stderr
     theirs = json.loads(completed.stdout.strip().splitlines()[-1])
-    assert theirs["rmse_delta"] == pytest.approx(our_indexes["rmse_delta"], rel=1e-9)
-    assert theirs["rmse_d1"] == pytest.approx(our_indexes["rmse_d1"], rel=1e-9)
-    # measured: 1.8e-4 (beta) and 6.8e-4 (G_u) relative; bounds at about twice that
-    assert theirs["rmse_beta"] == pytest.approx(our_indexes["rmse_beta"], rel=4e-4)
-    assert theirs["G_u"] == pytest.approx(our_indexes["G_u"], rel=1.5e-3)
+    # measured (docs/data/tool_agreement.json): delta 1.3e-11, d1 2.2e-12 (round-off), beta 1.79e-4
+    # and G_u 6.78e-4 (the Jacobi delay) relative; the bounds are a quarter above
+    assert theirs["rmse_delta"] == pytest.approx(our_indexes["rmse_delta"], rel=1.6e-11)
+    assert theirs["rmse_d1"] == pytest.approx(our_indexes["rmse_d1"], rel=2.8e-12)
+    assert theirs["rmse_beta"] == pytest.approx(our_indexes["rmse_beta"], rel=2.3e-4)
+    assert theirs["G_u"] == pytest.approx(our_indexes["G_u"], rel=8.5e-4)
 
 
 def test_ssp_without_run_settings_needs_stop_time(exported: tuple[Path, Path], tmp_path: Path,

@@ -9,6 +9,8 @@ It builds the FMUs into a temporary folder and runs, through the master (`run_sy
 - paper_sim_d2 with alpha = 1.5, 2, 4, 8, 32 (r = 12) and with r = 24 (alpha = 2): the RMS
   of beta, delta and the d1 error over the last 15 s, beside the steady state of the error
   dynamics (24) predicted in the frequency domain (independent of the co-simulation).
+- paper_sim_no_d2 with the observer's input_hold "zoh" and "extrapolate" at 1e-4 s and 1e-3 s:
+  the largest |delta| and |d1 - d1_hat| over the last 5 s (observer_fmu/README.md).
 Then `python docs/generate.py` puts the numbers into the docs.
 """
 from __future__ import annotations
@@ -63,7 +65,7 @@ def main() -> int:
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "versions": {"python": platform.python_version(),
                      **{name: version(name) for name in ("fascdf", "fmpy", "pythonfmu", "numpy", "scipy")}},
-        "scenarios": {}, "alpha_tails": {}, "r_tails": {},
+        "scenarios": {}, "alpha_tails": {}, "r_tails": {}, "input_hold": {},
     }
     with tempfile.TemporaryDirectory(prefix="fascdf_paper_results_") as work:
         fmu_dir = Path(work) / "fmus"
@@ -74,8 +76,8 @@ def main() -> int:
             text = source.read_text().replace('"{fmus}/', f'"{fmu_dir.as_posix()}/')
             (folder / source.name).write_text(text)
 
-        def run(name: str, overrides: dict[str, str] | None = None):
-            system = assemble(load_scenario(folder / f"{name}.toml"), overrides or {})
+        def run(name: str, overrides: dict[str, str] | None = None, step: float | None = None):
+            system = assemble(load_scenario(folder / f"{name}.toml"), overrides or {}, None, step)
             result = run_system(system)
             if not result.completed:
                 raise SystemExit(f"{name}: {result.error}")
@@ -107,6 +109,14 @@ def main() -> int:
         for r in (12.0, 24.0):
             _, result, errors = run("paper_sim_d2", {"controller.r": repr(r)})
             document["r_tails"][repr(r)] = {"beta": window_rms(result.times, errors["beta"], 15.0, 30.0)}
+        for hold in ("zoh", "extrapolate"):
+            for step in (1e-4, 1e-3):
+                _, result, errors = run("paper_sim_no_d2", {"observer.input_hold": hold}, step)
+                tail = result.times > result.times[-1] - 5.0 + 1e-9
+                document["input_hold"][f"{hold} {step:g}"] = {
+                    "hold": hold, "step": step,
+                    "tail_5s_max_abs": {k: float(np.max(np.abs(errors[k][tail]))) for k in ("delta", "d1")}}
+                print(f"input_hold {hold} at {step:g} s: {document['input_hold'][f'{hold} {step:g}']}", flush=True)
     atomic_write(OUT, json.dumps(document, indent=2) + "\n")
     print(f"wrote {OUT}")
     return 0
