@@ -45,6 +45,13 @@ def command_build(args: argparse.Namespace) -> int:
                                 "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
+    if not args.no_c and args.out is None:
+        from fascdf.sim.loop_library import LoopLibraryUnavailable, library_path
+
+        try:
+            print(f"compiled loop of the master: {library_path()}")
+        except LoopLibraryUnavailable as error:
+            print(f"warning: {error}; `fascdf run` will use the Python loop", file=sys.stderr)
     return 0
 
 
@@ -68,7 +75,8 @@ def _load(args: argparse.Namespace):
 
 
 def command_run(args: argparse.Namespace) -> int:
-    from fascdf.sim.master import run_system
+    from fascdf.sim.master import choose_loop, run_system
+    from fascdf.sim.realtime import summary_line
     from fascdf.sim.results import (
         compute_indexes,
         metrics_document,
@@ -82,13 +90,17 @@ def command_run(args: argparse.Namespace) -> int:
     system = _load(args)
     for warning in system.warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    loop, loop_note = choose_loop(system, args.loop)
+    if loop_note:
+        print(f"warning: {loop_note}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("results") / system.scenario.name
     out.mkdir(parents=True, exist_ok=True)
     if not args.quiet:
-        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s", flush=True)
+        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s ({loop} loop)", flush=True)
     progress, close = _progress_bar(system.steps, args.quiet)
     try:
-        result = run_system(system, progress, realtime=args.realtime)
+        result = run_system(system, progress, realtime=args.realtime, loop=loop)
+        result.loop_note = loop_note
     finally:
         close()
     indexes = compute_indexes(system, result)
@@ -100,7 +112,10 @@ def command_run(args: argparse.Namespace) -> int:
         for key, value in indexes.items():
             print(f"{key:>12} = {value:.6g}" if value is not None else f"{key:>12} = n/a")
         rtf = result.steps_done * system.step / result.wall_time if result.wall_time else float("nan")
-        print(f"{result.steps_done} steps in {result.wall_time:.2f} s (real-time factor {rtf:.2f}); results in {out}")
+        print(f"{result.steps_done} steps in {result.wall_time:.2f} s (real-time factor {rtf:.2f}, {result.loop} loop); "
+              f"results in {out}")
+        if result.realtime is not None:
+            print(summary_line(result.realtime), flush=True)
     if not result.completed:
         print(f"error: {result.error}; results so far are in {out} (metrics.json says completed: false)",
               file=sys.stderr)
@@ -174,6 +189,9 @@ def parser() -> argparse.ArgumentParser:
             p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
             p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
                            help="pace the run against the wall clock (FACTOR simulated s per s, default 1)")
+            p.add_argument("--loop", choices=("native", "python"), default="auto",
+                           help="the step loop: native (compiled, the default when it can run the system) "
+                                "or python; both give the same numbers")
         p.set_defaults(func=func)
     compare = sub.add_parser("compare", help="compare the indexes of two runs")
     compare.add_argument("dir_a")

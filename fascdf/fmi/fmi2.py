@@ -19,6 +19,7 @@ from fascdf.fmi.model import (
     dependency_table,
     optional_number,
 )
+from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
 from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
 from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
 
@@ -144,6 +145,21 @@ class Fmi2Instance(InstanceBase):
         status = self._do_step(self._component, time, step, 1)
         if status > 1:
             self.check("fmi2DoStep", status)
+
+    def native_entry(self) -> NativeEntry | None:
+        """The FMU's own fmi2DoStep and component for a compiled loop; None when traced."""
+        addresses = [function_address(f) for f in (self._do_step, self._set_real, self._get_real)]
+        if None in addresses:
+            return None
+        return NativeEntry(2, self._component, addresses[0], "fmi2DoStep")
+
+    def native_transfers(self, vrs: Any, values: Any, n: int, setting: bool) -> list[NativeTransfer]:
+        """The fmi2SetReal (setting) or fmi2GetReal call that set_reals / get_reals make."""
+        if not n:
+            return []
+        function = self._set_real if setting else self._get_real
+        return [NativeTransfer("fmi2SetReal" if setting else "fmi2GetReal", function_address(function),
+                               vrs, n, values, n, "Float64")]
 
     def _accessor(self, prefix: str, var: Variable) -> Any:
         kind = "Integer" if var.type == "Enumeration" else var.type

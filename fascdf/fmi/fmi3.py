@@ -33,6 +33,7 @@ from fascdf.fmi.model import (
     dependency_table,
     optional_number,
 )
+from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
 from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
 from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
 
@@ -271,9 +272,53 @@ class Fmi3Instance(InstanceBase):
         if status > 1:
             self.check("fmi3DoStep", status)
         if self._terminate.value or self._early_return.value:
-            self._stopped(time, step)
+            self.report_stop(time, step)
 
-    def _stopped(self, time: float, step: float) -> None:
+    def native_entry(self) -> NativeEntry | None:
+        """The FMU's own fmi3DoStep, instance and doStep outputs for a compiled loop; None when traced."""
+        functions = (self._do_step, self._set_float64, self._get_float64, *self._raw_set.values(),
+                     *self._raw_get.values())
+        addresses = [function_address(f) for f in functions]
+        if None in addresses:
+            return None
+        outputs = tuple(ctypes.addressof(v) for v in (self._event_handling, self._terminate, self._early_return,
+                                                        self._last_time))
+        return NativeEntry(3, self._instance, addresses[0], "fmi3DoStep", outputs)  # type: ignore[arg-type]
+
+    def native_transfers(self, request: _Request, values: Any, n: int, setting: bool) -> list[NativeTransfer]:
+        """The calls that set_reals (setting) or get_reals make for `request`, with the same
+        buffers. An array input's raw buffer starts from the master's copy of the array
+        (only the master writes inputs, so it stays that copy), and `finish` stores it back."""
+        if not n:
+            return []
+        verb = "Set" if setting else "Get"
+        if request.direct:
+            part = request.parts[0]
+            function = self._set_float64 if setting else self._get_float64
+            return [NativeTransfer(f"fmi3{verb}Float64", function_address(function), part.vrs, part.nvr,
+                                   values, n, "Float64")]
+        transfers = []
+        for part in request.parts:
+            finish = None
+            if setting:
+                arrays = [(vr, offset, size) for vr, offset, size in zip(part.vrs, part.offsets, part.sizes)
+                          if vr in self._sizes]
+                for vr, offset, size in arrays:
+                    part.raw[offset:offset + size] = self._array_values(vr)
+                finish = self._array_keeper(part.raw, arrays) if arrays else None
+            function = (self._raw_set if setting else self._raw_get)[part.fmi_type]
+            transfers.append(NativeTransfer(f"fmi3{verb}{part.fmi_type}", function_address(function), part.vrs,
+                                            part.nvr, part.raw, part.n_raw, part.fmi_type, list(part.positions),
+                                            finish))
+        return transfers
+
+    def _array_keeper(self, raw: Any, arrays: list[tuple[int, int, int]]) -> Any:
+        def keep() -> None:
+            for vr, offset, size in arrays:
+                self._arrays[vr] = list(raw[offset:offset + size])
+        return keep
+
+    def report_stop(self, time: float, step: float) -> None:
         """terminateSimulation (the FMU asks to end the run) or an early return (not allowed:
         instantiated with earlyReturnAllowed = false): the run cannot go on past this step."""
         if self._terminate.value:

@@ -6,24 +6,36 @@ t_k = start + k h is computed, never accumulated.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import shutil
 import signal
 import tempfile
 import threading
 import time as clock
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any
 
 import numpy as np
 
-from fascdf.errors import SimulationError
+from fascdf.errors import SimulationError, UserError
 from fascdf.fmi.loader import open_instance
 from fascdf.fmi.status import FmiCallError, InstanceBase
+from fascdf.sim.plan import (
+    ComponentPlan,
+    Recording,
+    build_plans,
+    check_bounds,
+    slot_bounds,
+    slot_layout,
+)
+from fascdf.sim.realtime import Pacer, pacing_statistics
 from fascdf.sim.system import System
 
 ProgressCallback = Callable[[int, int], None]
+LOOPS = ("auto", "native", "python")
 
 
 @dataclass
@@ -35,43 +47,57 @@ class RunResult:
     error: str | None
     wall_time: float
     warnings: list[str] = field(default_factory=list)
-    realtime: dict[str, float] | None = None   # pacing statistics of a --realtime run
+    realtime: dict[str, Any] | None = None   # pacing statistics of a --realtime run
+    loop: str = "python"                     # the step loop that ran: "native" or "python"
+    loop_note: str | None = None             # why the native loop did not run, when it was wanted
 
 
 @dataclass
-class _Plan:
-    """Per-component buffers for the hot loop."""
+class _Progress:
+    """Steps done and rows recorded so far, kept up to date by the loops (read after a failure)."""
 
-    instance: InstanceBase
-    in_vrs: object
-    in_values: object
-    n_in: int
-    held: list[tuple[int, int, float]]     # (input position, output slot, scale)
-    direct: list[tuple[int, int, float]]
-    out_vrs: object
-    out_values: object
-    n_out: int
-    output_names: list[str]
-    first_slot: int
-    end_slot: int
+    steps_done: int = 0
+    rows: int = 0
+    realtime: dict[str, Any] | None = None   # pacing statistics, also after a failure
+
+
+def choose_loop(system: System, requested: str = "auto") -> tuple[str, str | None]:
+    """The step loop for this system: ("native" | "python", why not native or None).
+
+    "auto" takes the compiled loop when it can run the system and says why when it cannot;
+    "native" insists (UserError when it cannot); "python" is the Python loop."""
+    if requested not in LOOPS:
+        raise UserError("--loop", requested, "unknown loop", "use native or python")
+    if requested == "python":
+        return "python", None
+    from fascdf.sim.native_loop import native_problem
+
+    problem = native_problem(system)
+    if problem is None:
+        return "native", None
+    if requested == "native":
+        raise UserError("--loop", "native", f"the compiled loop cannot run this system: {problem}",
+                        "use --loop python")
+    return "python", f"compiled loop not used ({problem}); running the Python loop"
 
 
 def run_system(system: System, progress: ProgressCallback | None = None,
-               progress_every: int = 2000, realtime: float | None = None) -> RunResult:
+               progress_every: int = 2000, realtime: float | None = None, loop: str = "auto",
+               bounds: Mapping[str, float] | None = None) -> RunResult:
     """Run the system to its stop time (or to the first failure, or Ctrl-C).
 
     realtime: pace communication points against the wall clock, `realtime` simulated
     seconds per wall second (1.0 = real time); None runs as fast as possible.
+    loop: "auto" (the compiled loop when it can run the system), "native" or "python";
+    both give the same bits, the same errors at the same step, the same statistics.
+    bounds: the largest |value| allowed for outputs ("component.variable" -> bound); an
+    output beyond its bound ends the run like a non-finite one (divergence detection).
     """
-    interfaces = system.interfaces
-    # one slot per connected or recorded output, contiguous per component
-    needed = {link.connection.source for link in system.schedule.links}
-    needed |= {tuple(n.split(".", 1)) for n in system.recorded}
-    slot_of: dict[tuple[str, str], int] = {}
-    for component, interface in interfaces.items():
-        for variable in interface.outputs():
-            if (component, variable) in needed:
-                slot_of[(component, variable)] = len(slot_of)
+    bounds = bounds or {}
+    per_slot_bounds_by_name = check_bounds(system, bounds)
+    slot_of = slot_layout(system, bounds)
+    per_slot_bounds = slot_bounds(slot_of, per_slot_bounds_by_name)
+    chosen, loop_note = choose_loop(system, loop)
     current = [0.0] * len(slot_of)
     record_slots = [slot_of[tuple(n.split(".", 1))] for n in system.recorded]
     interval = system.scenario.record_interval
@@ -80,27 +106,64 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     times = np.full(n_rows, np.nan)
     unpack_root = Path(tempfile.mkdtemp(prefix="fascdf_run_"))
     instances: dict[str, InstanceBase] = {}
-    plans: list[_Plan] = []
-    steps_done = 0
-    rows = 0
+    state = _Progress()
     error: str | None = None
     completed = False
     t_wall = clock.perf_counter()
     h, start = system.step, system.start_time
-    k = 0
     stop_request = _StopRequest()
     try:
-        for name in interfaces:
+        for name in system.interfaces:
             try:
-                instances[name] = open_instance(interfaces[name], name, unpack_root)
+                instances[name] = open_instance(system.interfaces[name], name, unpack_root)
             except FmiCallError as failure:
                 raise SimulationError(name, "", start, f"instantiation failed ({_messages(failure)})") from None
         _initialise(system, instances, slot_of, current)
-        plans = _plans(system, instances, slot_of)
+        plans = build_plans(system, instances, slot_of, per_slot_bounds)
         times[0] = start
         samples[0] = [current[s] for s in record_slots]
-        rows = 1
-        pacer = Pacer(h / realtime) if realtime else None
+        state.rows = 1
+        run_loop = _run_native if chosen == "native" else _run_python
+        run_loop(system, plans, current, per_slot_bounds, Recording(times, samples, record_slots, interval),
+                 state, stop_request, progress, progress_every, realtime)
+        completed = True
+    except SimulationError as failure:
+        error = str(failure)
+    except KeyboardInterrupt:
+        error = f"interrupted (Ctrl-C) at t = {start + state.steps_done * h:.6g} s"
+    finally:
+        stop_request.restore()
+        for instance in instances.values():
+            try:
+                instance.free()
+            except Exception:
+                pass
+        shutil.rmtree(unpack_root, ignore_errors=True)
+    if progress is not None:
+        progress(state.steps_done, system.steps)
+    wall = clock.perf_counter() - t_wall
+    rows = state.rows
+    signals = {name: samples[:rows, i] for i, name in enumerate(system.recorded)}
+    result = RunResult(times[:rows], signals, state.steps_done, completed, error, wall, list(system.warnings),
+                       loop=chosen, loop_note=loop_note)
+    if loop_note:
+        result.warnings.append(loop_note)
+    for name, instance in instances.items():  # what the FMUs warned about (e.g. a degraded rig link)
+        result.warnings += [f"{name}: {m[len('[Warning] '):]}" for m in instance.messages if m.startswith("[Warning] ")]
+    if realtime:
+        result.realtime = state.realtime
+    return result
+
+
+def _run_python(system: System, plans: list[ComponentPlan], current: list[float], bounds: list[float],
+                recording: Recording, state: _Progress, stop_request: _StopRequest,
+                progress: ProgressCallback | None, progress_every: int,
+                realtime: float | None) -> None:
+    """The step loop in Python: the reference the compiled loop is tested against."""
+    h, start, interval = system.step, system.start_time, recording.interval
+    times, samples, record_slots = recording.times, recording.samples, recording.record_slots
+    pacer = Pacer(h / realtime, system.steps) if realtime else None
+    try:
         for k in range(system.steps):
             if stop_request.requested:
                 raise KeyboardInterrupt
@@ -124,88 +187,85 @@ def run_system(system: System, progress: ProgressCallback | None = None,
                     raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
                 out = plan.out_values[:]
                 if not math.isfinite(sum(out)):
-                    name, value = next((n, v) for n, v in zip(plan.output_names, out) if not math.isfinite(v))
-                    raise SimulationError(instance.name, name, t + h, f"became {value}")
+                    bad = next(((i, v) for i, v in enumerate(out) if not math.isfinite(v)), None)
+                    if bad is not None:  # (a sum of finite values can overflow)
+                        raise SimulationError(instance.name, plan.output_names[bad[0]], t + h, f"became {bad[1]}")
+                for i, bound, name in plan.bounded:
+                    if abs(out[i]) > bound:
+                        raise SimulationError(instance.name, name, t + h, _beyond(out[i], bound))
                 current[plan.first_slot:plan.end_slot] = out
-            steps_done = k + 1
+            steps_done = state.steps_done = k + 1
             if steps_done % interval == 0:
+                rows = state.rows
                 times[rows] = start + steps_done * h
                 samples[rows] = [current[s] for s in record_slots]
-                rows += 1
+                state.rows = rows + 1
             if progress is not None and steps_done % progress_every == 0:
                 progress(steps_done, system.steps)
-        completed = True
-    except SimulationError as failure:
-        error = str(failure)
-    except KeyboardInterrupt:
-        error = f"interrupted (Ctrl-C) at t = {start + steps_done * h:.6g} s"
     finally:
-        stop_request.restore()
-        for instance in instances.values():
-            try:
-                instance.free()
-            except Exception:
-                pass
-        shutil.rmtree(unpack_root, ignore_errors=True)
-    if progress is not None:
-        progress(steps_done, system.steps)
-    wall = clock.perf_counter() - t_wall
-    signals = {name: samples[:rows, i] for i, name in enumerate(system.recorded)}
-    result = RunResult(times[:rows], signals, steps_done, completed, error, wall, list(system.warnings))
-    for name, instance in instances.items():  # what the FMUs warned about (e.g. a degraded rig link)
-        result.warnings += [f"{name}: {m[len('[Warning] '):]}" for m in instance.messages if m.startswith("[Warning] ")]
-    if realtime:
-        result.realtime = pacer.statistics(realtime, steps_done) if pacer is not None else None
-    return result
+        if pacer is not None and realtime:
+            state.realtime = pacer.statistics(realtime, state.steps_done)
 
 
-class Pacer:
-    """Holds communication point k until wall time start + k * period.
+def _run_native(system: System, plans: list[ComponentPlan], current: list[float], bounds: list[float],
+                recording: Recording, state: _Progress, stop_request: _StopRequest,
+                progress: ProgressCallback | None, progress_every: int,
+                realtime: float | None) -> None:
+    """The step loop in C (fascdf.sim.native_loop), in chunks of progress_every steps: between
+    chunks Python reports progress and notices Ctrl-C (the C loop also checks the stop flag
+    before every step, which a Python FMU's own code may have set meanwhile)."""
+    from fascdf.sim.native_loop import DONE, NativeLoop
 
-    Sleeps while more than a millisecond is left (the OS wakes us late by up to ~0.1 ms),
-    then spins. A step that starts after its slot is late; one whose lateness exceeds a
-    whole period is an overrun. The schedule never slips: a late run catches up.
-    """
+    h, start, steps = system.step, system.start_time, system.steps
+    period = h / realtime if realtime else 0.0
+    native = NativeLoop(plans, current, bounds, recording, state.rows, start, h, stop_request.flag, period, steps)
+    chunk = progress_every if progress_every > 0 else 2000
+    try:
+        k = 0
+        while k < steps:
+            if stop_request.requested:
+                raise KeyboardInterrupt
+            end = min(steps, (k // chunk + 1) * chunk)
+            outcome = native.run(k, end)
+            state.steps_done, state.rows = outcome.steps_done, native.rows
+            if outcome.code != DONE:
+                _raise_outcome(native, outcome, start, h)
+            if progress is not None and state.steps_done % progress_every == 0:
+                progress(state.steps_done, steps)
+            k = end
+    finally:
+        native.finish()
+        if realtime:
+            state.realtime = pacing_statistics(realtime, period, state.steps_done, *native.pacing())
 
-    SPIN = 1e-3
 
-    def __init__(self, period: float) -> None:
-        self.period = period
-        self.origin = clock.perf_counter()
-        self.late_steps = 0
-        self.overruns = 0
-        self.max_lateness = 0.0
-        self.total_lateness = 0.0
+def _raise_outcome(native: Any, outcome: Any, start: float, h: float) -> None:
+    """The compiled loop's failure as the Python loop raises it: same exception, same message."""
+    from fascdf.sim.native_loop import BOUND, NON_FINITE, STATUS, STOPPED, TERMINATED
 
-    def wait_for(self, k: int) -> None:
-        target = self.origin + k * self.period
-        now = clock.perf_counter()
-        if now < target:
-            remaining = target - now
-            if remaining > self.SPIN:
-                clock.sleep(remaining - self.SPIN)
-            while clock.perf_counter() < target:
-                pass
-            return
-        lateness = now - target
-        if k:
-            self.late_steps += 1
-            self.total_lateness += lateness
-            self.max_lateness = max(self.max_lateness, lateness)
-            if lateness > self.period:
-                self.overruns += 1
+    if outcome.code == STOPPED:
+        raise KeyboardInterrupt
+    plan = native.plans[outcome.component]
+    instance = plan.instance
+    t = start + outcome.steps_done * h
+    try:
+        if outcome.code == STATUS:
+            instance.check(native.transfer_name(outcome.component, outcome.call, outcome.part), outcome.status)
+        elif outcome.code == TERMINATED:
+            instance.report_stop(t, h)
+    except FmiCallError as failure:
+        raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
+    name = plan.output_names[outcome.index]
+    if outcome.code == NON_FINITE:
+        raise SimulationError(instance.name, name, t + h, f"became {outcome.value}")
+    if outcome.code == BOUND:
+        raise SimulationError(instance.name, name, t + h, _beyond(outcome.value, native.bounds[plan.first_slot
+                                                                                              + outcome.index]))
+    raise RuntimeError(f"the compiled loop returned code {outcome.code} (a bug in fascdf)")
 
-    def statistics(self, factor: float, steps: int) -> dict[str, float]:
-        elapsed = clock.perf_counter() - self.origin
-        return {
-            "factor": factor,
-            "target_rate_hz": 1.0 / self.period,
-            "achieved_rate_hz": steps / elapsed if elapsed > 0 else 0.0,
-            "late_steps": self.late_steps,
-            "overruns": self.overruns,
-            "max_lateness_s": self.max_lateness,
-            "mean_lateness_s": self.total_lateness / self.late_steps if self.late_steps else 0.0,
-        }
+
+def _beyond(value: float, bound: float) -> str:
+    return f"became {value!r}, beyond its bound |value| <= {bound!r} (diverged)"
 
 
 class _StopRequest:
@@ -218,6 +278,7 @@ class _StopRequest:
 
     def __init__(self) -> None:
         self.requested = False
+        self.flag = ctypes.c_int32(0)   # the same request, for the compiled loop to read
         self._previous = None
         if threading.current_thread() is threading.main_thread():
             self._previous = signal.signal(signal.SIGINT, self._handle)
@@ -226,6 +287,7 @@ class _StopRequest:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
+        self.flag.value = 1
 
     def restore(self) -> None:
         if self._previous is not None:
@@ -280,20 +342,3 @@ def _initialise(system: System, instances: dict[str, InstanceBase], slot_of: dic
             read_outputs(name)
     except FmiCallError as failure:
         raise SimulationError(failure.instance, "", start, f"{failure.function} failed ({_messages(failure)})") from None
-
-
-def _plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int]) -> list[_Plan]:
-    plans = []
-    for name in system.schedule.step_order:
-        instance = instances[name]
-        links = [l for l in system.schedule.links if l.connection.target[0] == name]
-        input_names = [l.connection.target[1] for l in links]
-        in_vrs, in_values, n_in = instance.real_buffers(input_names)
-        held = [(i, slot_of[l.connection.source], l.connection.scale) for i, l in enumerate(links) if not l.direct]
-        direct = [(i, slot_of[l.connection.source], l.connection.scale) for i, l in enumerate(links) if l.direct]
-        output_names = [v for (c, v) in slot_of if c == name]  # contiguous slots, in order
-        out_vrs, out_values, n_out = instance.real_buffers(output_names)
-        first = slot_of[(name, output_names[0])] if output_names else 0
-        plans.append(_Plan(instance, in_vrs, in_values, n_in, held, direct, out_vrs, out_values, n_out,
-                           output_names, first, first + len(output_names)))
-    return plans

@@ -63,6 +63,8 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
             "error": result.error,
             "warnings": result.warnings,
             "realtime": result.realtime,
+            "loop": result.loop,
+            "loop_note": result.loop_note,
         },
     }
 

@@ -1,0 +1,243 @@
+/* The master's compiled inner loop (see README.md).
+ *
+ * ml_run() runs communication steps [k_begin, k_end) of the schedule the Python master
+ * derived: per step and per component in step order, set the held inputs (sources' values
+ * at t_k), then the direct inputs (sources already stepped: values at t_k+1), fmiXDoStep,
+ * get the outputs, check them (finite, within bounds), publish them to the exchange slots;
+ * then record a row every record_interval steps. It does exactly the arithmetic of the
+ * Python loop in fascdf/sim/master.py (value * scale, t_k = start + k h), so both give the
+ * same bits; it is compiled with -ffp-contract=off so that no multiply-add is fused.
+ *
+ * Any FMI status above Warning, a non-finite or out-of-bound output, terminateSimulation,
+ * or the stop flag ends the call at once with an ml_outcome that says where; the Python
+ * side turns it into the same exception and message as its own loop.
+ */
+#define _POSIX_C_SOURCE 200809L
+
+#include "master_loop.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdbool.h>
+#include <time.h>
+
+#include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
+
+#define ML_EXPORT __attribute__((visibility("default")))
+
+/* Sleep only while more than this is left before a slot; the OS wakes a sleeper up to
+   about 0.1 ms late, so the last stretch is spun (as the Pacer in master.py does). */
+#define ML_SPIN_NS 1000000LL
+
+ML_EXPORT int64_t ml_now_ns(void)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (int64_t)now.tv_sec * 1000000000LL + (int64_t)now.tv_nsec;
+}
+
+/* Hold step k until its slot origin + k * period; a step that starts after its slot is
+   late (its lateness is kept), one late by more than a period is an overrun. The slots
+   never move: a late run catches up. */
+static void wait_for_slot(ml_system *s, int64_t k)
+{
+    if (s->origin_ns == 0)
+        s->origin_ns = ml_now_ns();
+    const int64_t target = s->origin_ns + (int64_t)llround((double)k * s->period * 1e9);
+    int64_t now = ml_now_ns();
+    double lateness = 0.0;
+    if (now < target) {
+        if (target - now > ML_SPIN_NS) {
+            const int64_t wake = target - ML_SPIN_NS;
+            struct timespec until = { (time_t)(wake / 1000000000LL), (long)(wake % 1000000000LL) };
+            /* EINTR (a signal) only ends the sleep early: the spin below still holds the slot */
+            (void)clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &until, NULL);
+        }
+        while (ml_now_ns() < target) {
+        }
+    } else if (k > 0) {
+        lateness = (double)(now - target) * 1e-9;
+        s->late_steps += 1;
+        s->total_lateness += lateness;
+        if (lateness > s->max_lateness)
+            s->max_lateness = lateness;
+        if (lateness > s->period)
+            s->overruns += 1;
+    }
+    if (k < s->lateness_size)
+        s->lateness[k] = lateness;
+}
+
+static fmi3Status transfer_set(const ml_component *c, const ml_transfer *t)
+{
+    if (t->n_positions > 0) {
+        if (t->fmi_type == ML_FLOAT32) {
+            float *raw = (float *)t->raw;
+            for (int32_t i = 0; i < t->n_positions; i++)
+                raw[t->raw_index[i]] = (float)c->in_values[t->value_index[i]];
+        } else {
+            double *raw = (double *)t->raw;
+            for (int32_t i = 0; i < t->n_positions; i++)
+                raw[t->raw_index[i]] = c->in_values[t->value_index[i]];
+        }
+    }
+    if (c->fmi_version == 2)
+        return (fmi3Status)((fmi2SetRealTYPE *)t->function)(
+            (fmi2Component)c->instance, t->vrs, t->nvr, (const fmi2Real *)t->raw);
+    if (t->fmi_type == ML_FLOAT32)
+        return ((fmi3SetFloat32TYPE *)t->function)(
+            (fmi3Instance)c->instance, t->vrs, t->nvr, (const fmi3Float32 *)t->raw, t->n_raw);
+    return ((fmi3SetFloat64TYPE *)t->function)(
+        (fmi3Instance)c->instance, t->vrs, t->nvr, (const fmi3Float64 *)t->raw, t->n_raw);
+}
+
+static fmi3Status transfer_get(const ml_component *c, const ml_transfer *t)
+{
+    fmi3Status status;
+    if (c->fmi_version == 2)
+        status = (fmi3Status)((fmi2GetRealTYPE *)t->function)(
+            (fmi2Component)c->instance, t->vrs, t->nvr, (fmi2Real *)t->raw);
+    else if (t->fmi_type == ML_FLOAT32)
+        status = ((fmi3GetFloat32TYPE *)t->function)(
+            (fmi3Instance)c->instance, t->vrs, t->nvr, (fmi3Float32 *)t->raw, t->n_raw);
+    else
+        status = ((fmi3GetFloat64TYPE *)t->function)(
+            (fmi3Instance)c->instance, t->vrs, t->nvr, (fmi3Float64 *)t->raw, t->n_raw);
+    if (status > fmi3Warning || t->n_positions == 0)
+        return status;
+    if (t->fmi_type == ML_FLOAT32) {
+        const float *raw = (const float *)t->raw;
+        for (int32_t i = 0; i < t->n_positions; i++)
+            c->out_values[t->value_index[i]] = (double)raw[t->raw_index[i]];
+    } else {
+        const double *raw = (const double *)t->raw;
+        for (int32_t i = 0; i < t->n_positions; i++)
+            c->out_values[t->value_index[i]] = raw[t->raw_index[i]];
+    }
+    return status;
+}
+
+static int32_t fail_status(ml_outcome *out, int32_t component, int32_t call, int32_t part, int status)
+{
+    out->component = component;
+    out->call = call;
+    out->part = part;
+    out->status = status;
+    return out->code = ML_STATUS;
+}
+
+static int32_t fail_value(ml_outcome *out, int32_t code, int32_t component, int32_t index, double value)
+{
+    out->component = component;
+    out->index = index;
+    out->value = value;
+    return out->code = code;
+}
+
+/* One component's part of step k: inputs, doStep, outputs, checks, publication. */
+static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out)
+{
+    ml_component *c = &s->components[i];
+    double *current = s->current;
+    for (int32_t j = 0; j < c->n_direct; j++)
+        c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
+    if (c->n_in > 0) {
+        for (int32_t p = 0; p < c->n_sets; p++) {
+            const fmi3Status status = transfer_set(c, &c->sets[p]);
+            if (status > fmi3Warning)
+                return fail_status(out, i, ML_CALL_SET, p, (int)status);
+        }
+    }
+    fmi3Status status;
+    if (c->fmi_version == 2) {
+        status = (fmi3Status)((fmi2DoStepTYPE *)c->do_step)((fmi2Component)c->instance, t, s->step, fmi2True);
+    } else {
+        status = ((fmi3DoStepTYPE *)c->do_step)((fmi3Instance)c->instance, t, s->step, fmi3True,
+                                                (fmi3Boolean *)c->event_handling_needed,
+                                                (fmi3Boolean *)c->terminate_simulation,
+                                                (fmi3Boolean *)c->early_return, c->last_successful_time);
+    }
+    if (status > fmi3Warning)
+        return fail_status(out, i, ML_CALL_DO_STEP, 0, (int)status);
+    if (c->fmi_version == 3 && (*c->terminate_simulation || *c->early_return)) {
+        out->component = i;
+        return out->code = ML_TERMINATED;
+    }
+    if (c->n_out > 0) {
+        for (int32_t p = 0; p < c->n_gets; p++) {
+            status = transfer_get(c, &c->gets[p]);
+            if (status > fmi3Warning)
+                return fail_status(out, i, ML_CALL_GET, p, (int)status);
+        }
+    }
+    const double *values = c->out_values;
+    for (int32_t j = 0; j < c->n_out; j++) {
+        if (!isfinite(values[j]))
+            return fail_value(out, ML_NON_FINITE, i, j, values[j]);
+    }
+    const double *bounds = s->bounds + c->first_slot;
+    for (int32_t j = 0; j < c->n_out; j++) {
+        if (fabs(values[j]) > bounds[j])
+            return fail_value(out, ML_BOUND, i, j, values[j]);
+    }
+    double *published = current + c->first_slot;
+    for (int32_t j = 0; j < c->n_out; j++)
+        published[j] = values[j];
+    return ML_DONE;
+}
+
+ML_EXPORT int32_t ml_run(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcome *out)
+{
+    out->code = ML_DONE;
+    out->component = out->call = out->part = out->index = -1;
+    out->status = 0;
+    out->value = 0.0;
+    out->steps_done = k_begin;
+    if (s == NULL || s->abi_version != ML_ABI_VERSION || k_begin < 0 || k_end < k_begin
+        || s->record_interval < 1)
+        return out->code = ML_BAD_INPUT;
+    const double h = s->step;
+    for (int64_t k = k_begin; k < k_end; k++) {
+        out->steps_done = k;
+        if (s->stop_flag != NULL && *s->stop_flag)
+            return out->code = ML_STOPPED;
+        if (s->period > 0.0)
+            wait_for_slot(s, k);
+        const double t = s->start_time + (double)k * h;
+        /* every held input first: they read the slots before any component of this step
+           has published its new outputs */
+        for (int32_t i = 0; i < s->n_components; i++) {
+            ml_component *c = &s->components[i];
+            for (int32_t j = 0; j < c->n_held; j++)
+                c->in_values[c->held_position[j]] = s->current[c->held_slot[j]] * c->held_scale[j];
+        }
+        for (int32_t i = 0; i < s->n_components; i++) {
+            const int32_t code = step_component(s, i, t, out);
+            if (code != ML_DONE)
+                return code;
+        }
+        const int64_t done = k + 1;
+        out->steps_done = done;
+        if (done % s->record_interval == 0) {
+            if (s->rows >= s->max_rows)
+                return out->code = ML_BAD_INPUT;
+            s->times[s->rows] = s->start_time + (double)done * h;
+            double *row = s->samples + s->rows * s->n_record;
+            for (int32_t j = 0; j < s->n_record; j++)
+                row[j] = s->current[s->record_slots[j]];
+            s->rows += 1;
+        }
+    }
+    return ML_DONE;
+}
+
+/* The sizes of the structures, for the ctypes mirror to check its layout against. */
+ML_EXPORT int32_t ml_layout(int64_t sizes[4])
+{
+    sizes[0] = (int64_t)sizeof(ml_transfer);
+    sizes[1] = (int64_t)sizeof(ml_component);
+    sizes[2] = (int64_t)sizeof(ml_system);
+    sizes[3] = (int64_t)sizeof(ml_outcome);
+    return ML_ABI_VERSION;
+}

@@ -1,0 +1,111 @@
+"""What the master's step loops run on: exchange slots and per-component buffers.
+
+Every connected, recorded or bounded output gets one slot in `current`, contiguous per
+component in the order of its interface, so that a component's outputs are published
+with one slice. Both loops (the Python one in master.py and the compiled one in
+native_loop.py) run on the same plans.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fascdf.errors import UserError
+from fascdf.fmi.status import InstanceBase
+from fascdf.sim.system import System
+
+
+@dataclass
+class ComponentPlan:
+    """Per-component buffers and schedule of the step loop."""
+
+    instance: InstanceBase
+    in_vrs: Any
+    in_values: Any
+    n_in: int
+    held: list[tuple[int, int, float]]     # (input position, source slot, scale): value at t_k
+    direct: list[tuple[int, int, float]]   # the same, source stepped before: value at t_k+1
+    out_vrs: Any
+    out_values: Any
+    n_out: int
+    output_names: list[str]
+    first_slot: int
+    end_slot: int
+    bounded: list[tuple[int, float, str]]  # (output index, bound on |value|, name): finite bounds only
+
+
+@dataclass
+class Recording:
+    """The master's preallocated record: times[rows], samples[rows, signals] (C order)."""
+
+    times: np.ndarray
+    samples: np.ndarray
+    record_slots: list[int]
+    interval: int
+
+
+def slot_layout(system: System, bounds: Mapping[str, float]) -> dict[tuple[str, str], int]:
+    """One slot per connected, recorded or bounded output, contiguous per component."""
+    needed = {link.connection.source for link in system.schedule.links}
+    needed |= {_split(n) for n in system.recorded}
+    needed |= {_split(n) for n in bounds}
+    slot_of: dict[tuple[str, str], int] = {}
+    for component, interface in system.interfaces.items():
+        for variable in interface.outputs():
+            if (component, variable) in needed:
+                slot_of[(component, variable)] = len(slot_of)
+    return slot_of
+
+
+def check_bounds(system: System, bounds: Mapping[str, float]) -> dict[tuple[str, str], float]:
+    """Bounds on |value| by (component, output); each names a Real output and is > 0."""
+    checked = {}
+    for name, bound in bounds.items():
+        component, _, variable = name.partition(".")
+        interface = system.interfaces.get(component)
+        var = interface.variables.get(variable) if interface is not None else None
+        if var is None or var.causality != "output" or var.type != "Real":
+            raise UserError("bounds", name, "is not a Real output of the system", "bound outputs as component.variable")
+        if not (isinstance(bound, (int, float)) and not math.isnan(bound) and bound > 0):
+            raise UserError("bounds", name, f"{bound!r} is not a positive number", "give the largest |value| allowed")
+        checked[(component, variable)] = float(bound)
+    return checked
+
+
+def slot_bounds(slot_of: dict[tuple[str, str], int], bounds: dict[tuple[str, str], float]) -> list[float]:
+    """The bound on |value| of every slot; +inf where none is set."""
+    per_slot = [math.inf] * len(slot_of)
+    for key, bound in bounds.items():
+        per_slot[slot_of[key]] = bound
+    return per_slot
+
+
+def build_plans(system: System, instances: dict[str, InstanceBase], slot_of: dict[tuple[str, str], int],
+                per_slot_bounds: list[float]) -> list[ComponentPlan]:
+    plans = []
+    for name in system.schedule.step_order:
+        instance = instances[name]
+        links = [link for link in system.schedule.links if link.connection.target[0] == name]
+        input_names = [link.connection.target[1] for link in links]
+        in_vrs, in_values, n_in = instance.real_buffers(input_names)
+        held = [(i, slot_of[link.connection.source], link.connection.scale) for i, link in enumerate(links)
+                if not link.direct]
+        direct = [(i, slot_of[link.connection.source], link.connection.scale) for i, link in enumerate(links)
+                  if link.direct]
+        output_names = [v for (c, v) in slot_of if c == name]  # contiguous slots, in order
+        out_vrs, out_values, n_out = instance.real_buffers(output_names)
+        first = slot_of[(name, output_names[0])] if output_names else 0
+        bounded = [(i, per_slot_bounds[first + i], output) for i, output in enumerate(output_names)
+                   if math.isfinite(per_slot_bounds[first + i])]
+        plans.append(ComponentPlan(instance, in_vrs, in_values, n_in, held, direct, out_vrs, out_values, n_out,
+                                   output_names, first, first + len(output_names), bounded))
+    return plans
+
+
+def _split(name: str) -> tuple[str, str]:
+    component, _, variable = name.partition(".")
+    return component, variable
