@@ -45,7 +45,7 @@ def command_build(args: argparse.Namespace) -> int:
                                 "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
-    if not args.no_c and args.out is None:
+    if not args.no_c:
         from fascdf.sim.loop_library import LoopLibraryUnavailable, library_path
 
         try:
