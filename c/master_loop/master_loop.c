@@ -30,6 +30,19 @@
    about 0.1 ms late, so the last stretch is spun (as the Pacer in master.py does). */
 #define ML_SPIN_NS 1000000LL
 
+ML_EXPORT int64_t ml_now_ns(void);
+
+/* A cheap time stamp for the optional profile: the x86 time stamp counter (constant rate on
+   current CPUs), else the monotonic clock in nanoseconds. */
+ML_EXPORT int64_t ml_ticks(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    return (int64_t)__builtin_ia32_rdtsc();
+#else
+    return ml_now_ns();
+#endif
+}
+
 ML_EXPORT int64_t ml_now_ns(void)
 {
     struct timespec now;
@@ -140,6 +153,7 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
 {
     ml_component *c = &s->components[i];
     double *current = s->current;
+    int64_t mark = s->profile ? ml_ticks() : 0;
     for (int32_t j = 0; j < c->n_direct; j++)
         c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
     if (c->n_in > 0) {
@@ -148,6 +162,11 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
             if (status > fmi3Warning)
                 return fail_status(out, i, ML_CALL_SET, p, (int)status);
         }
+    }
+    if (s->profile) {
+        const int64_t now = ml_ticks();
+        s->profile[3 * i + ML_CALL_SET] += now - mark;
+        mark = now;
     }
     fmi3Status status;
     if (c->fmi_version == 2) {
@@ -164,6 +183,11 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
         out->component = i;
         return out->code = ML_TERMINATED;
     }
+    if (s->profile) {
+        const int64_t now = ml_ticks();
+        s->profile[3 * i + ML_CALL_DO_STEP] += now - mark;
+        mark = now;
+    }
     if (c->n_out > 0) {
         for (int32_t p = 0; p < c->n_gets; p++) {
             status = transfer_get(c, &c->gets[p]);
@@ -171,6 +195,8 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
                 return fail_status(out, i, ML_CALL_GET, p, (int)status);
         }
     }
+    if (s->profile)
+        s->profile[3 * i + ML_CALL_GET] += ml_ticks() - mark;
     const double *values = c->out_values;
     for (int32_t j = 0; j < c->n_out; j++) {
         if (!isfinite(values[j]))
@@ -204,6 +230,7 @@ ML_EXPORT int32_t ml_run(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcom
             return out->code = ML_STOPPED;
         if (s->period > 0.0)
             wait_for_slot(s, k);
+        const int64_t step_start = s->profile ? ml_ticks() : 0;
         const double t = s->start_time + (double)k * h;
         /* every held input first: they read the slots before any component of this step
            has published its new outputs */
@@ -228,6 +255,8 @@ ML_EXPORT int32_t ml_run(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcom
                 row[j] = s->current[s->record_slots[j]];
             s->rows += 1;
         }
+        if (s->profile)
+            s->profile[3 * s->n_components] += ml_ticks() - step_start;
     }
     return ML_DONE;
 }

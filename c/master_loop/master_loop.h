@@ -11,7 +11,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define ML_ABI_VERSION 1
+#define ML_ABI_VERSION 2
 
 /* element type of a transfer's raw buffer */
 enum { ML_FLOAT64 = 0, ML_FLOAT32 = 1 };
@@ -99,6 +99,10 @@ typedef struct {
     int64_t overruns;             /* ... by more than a whole period */
     double max_lateness;
     double total_lateness;
+    /* optional profile (NULL: off): time stamp counter ticks per (component, call), in
+       profile[3 * i + ML_CALL_*], and of whole steps in profile[3 * n_components] (waiting
+       for a slot excluded); ml_ticks() converts them against the clock */
+    int64_t *profile;
 } ml_system;
 
 /* Why ml_run returned, and where. */

@@ -25,7 +25,7 @@ from fascdf.sim.loop_library import LoopLibraryUnavailable, library_path
 from fascdf.sim.plan import ComponentPlan, Recording
 from fascdf.sim.system import System
 
-ABI_VERSION = 1
+ABI_VERSION = 2
 FLOAT_TYPES = {"Float64": 0, "Float32": 1}
 # outcome codes and call kinds (master_loop.h)
 DONE, STOPPED, STATUS, NON_FINITE, BOUND, TERMINATED, BAD_INPUT = range(7)
@@ -59,7 +59,7 @@ class _System(ctypes.Structure):
                 ("max_rows", ctypes.c_int64), ("stop_flag", _p), ("period", ctypes.c_double),
                 ("origin_ns", ctypes.c_int64), ("lateness", _p), ("lateness_size", ctypes.c_int64),
                 ("late_steps", ctypes.c_int64), ("overruns", ctypes.c_int64), ("max_lateness", ctypes.c_double),
-                ("total_lateness", ctypes.c_double)]
+                ("total_lateness", ctypes.c_double), ("profile", _p)]
 
 
 class Outcome(ctypes.Structure):
@@ -72,6 +72,11 @@ class Outcome(ctypes.Structure):
 
 _LIBRARY: list[Any] = []
 
+#: A profiling hook for benchmarks (benchmarks/loop_speed.py): set it to a dict and every
+#: compiled run fills it with the time per step of each component's calls (set, doStep,
+#: get) and of whole steps, measured in C with the time stamp counter. None: no profiling.
+PROFILE: dict[str, Any] | None = None
+
 
 def load_library() -> Any:
     """The compiled loop (built on first use), its layout checked against these mirrors."""
@@ -80,8 +85,9 @@ def load_library() -> Any:
     library = ctypes.CDLL(str(library_path()))
     library.ml_run.argtypes = [ctypes.POINTER(_System), ctypes.c_int64, ctypes.c_int64, ctypes.POINTER(Outcome)]
     library.ml_run.restype = ctypes.c_int32
-    library.ml_now_ns.argtypes = []
-    library.ml_now_ns.restype = ctypes.c_int64
+    for clock in (library.ml_now_ns, library.ml_ticks):
+        clock.argtypes = []
+        clock.restype = ctypes.c_int64
     library.ml_layout.argtypes = [ctypes.POINTER(ctypes.c_int64)]
     library.ml_layout.restype = ctypes.c_int32
     sizes = (ctypes.c_int64 * 4)()
@@ -155,6 +161,11 @@ class NativeLoop:
             max_rows=len(recording.times), stop_flag=_address(stop_flag), period=period, origin_ns=0,
             lateness=self.lateness.ctypes.data, lateness_size=len(self.lateness))
         self.outcome = Outcome()
+        self.profile_ticks: Any = None
+        if PROFILE is not None:
+            self.profile_ticks = (ctypes.c_int64 * (3 * len(plans) + 1))()
+            self.system.profile = _address(self.profile_ticks)
+            self._clock_start = (self.library.ml_ticks(), self.library.ml_now_ns())
 
     def _transfer_array(self, transfers: list[NativeTransfer]) -> Any:
         array = (_Transfer * max(len(transfers), 1))()
@@ -212,6 +223,22 @@ class NativeLoop:
             for transfer in sets:
                 if transfer.finish is not None:
                     transfer.finish()
+        if self.profile_ticks is not None and PROFILE is not None:
+            PROFILE.clear()
+            PROFILE.update(self._profile())
+
+    def _profile(self) -> dict[str, Any]:
+        ticks, ns = self.library.ml_ticks() - self._clock_start[0], self.library.ml_now_ns() - self._clock_start[1]
+        ns_per_tick = ns / ticks if ticks > 0 else 0.0
+        steps = max(self.outcome.steps_done, 1)
+        per_step = {}
+        for i, plan in enumerate(self.plans):
+            for call, label in ((CALL_SET, "set"), (CALL_DO_STEP, "doStep"), (CALL_GET, "get")):
+                per_step[f"{plan.instance.name}.{label}"] = self.profile_ticks[3 * i + call] * ns_per_tick / steps
+        whole = self.profile_ticks[3 * len(self.plans)] * ns_per_tick / steps
+        per_step["loop (exchange, checks, recording)"] = whole - sum(per_step.values())
+        return {"steps": self.outcome.steps_done, "ns_per_tick": ns_per_tick, "step_ns": whole,
+                "per_step_ns": per_step}
 
     def pacing(self) -> tuple[float, int, int, float, float, np.ndarray]:
         """(elapsed since step 0's slot, late steps, overruns, max and total lateness, lateness per step)."""
