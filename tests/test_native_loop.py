@@ -362,3 +362,20 @@ def test_python_binaries_that_take_the_gil(fmu_dir: Path, fmu3_dir: Path, toys: 
     with zipfile.ZipFile(unsafe, "w") as archive:
         archive.writestr("binaries/linux64/Unsafe.so", b"\x7fELF...PyObject_CallMethod\0_Py_NoneStruct\0")
     assert "without taking the GIL" in python_binary_problem(unsafe, "Unsafe")
+
+
+def test_profile_hook(toys: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The benchmark's profile: one entry per component and call, plus the loop's own share."""
+    from fascdf.sim import native_loop
+
+    system = assemble(load_scenario(toy_scenario(tmp_path, toys)))
+    monkeypatch.setattr(native_loop, "PROFILE", {})
+    profiled = run_system(system, loop="native")
+    profile = native_loop.PROFILE
+    assert profile["steps"] == 100 and profile["ns_per_tick"] > 0 and profile["step_ns"] > 0
+    calls = [f"{c}.{call}" for c in system.schedule.step_order for call in ("set", "doStep", "get")]
+    assert list(profile["per_step_ns"]) == [*calls, "loop (exchange, checks, recording)"]
+    assert all(profile["per_step_ns"][name] >= 0 for name in calls)
+    assert sum(profile["per_step_ns"].values()) == pytest.approx(profile["step_ns"])
+    monkeypatch.setattr(native_loop, "PROFILE", None)
+    assert_same_bits(run_system(system, loop="native"), profiled)   # measuring changes nothing
