@@ -46,7 +46,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from fascdf.files import atomic_write  # noqa: E402
+from fascdf.files import atomic_write
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "loop_speed.json"
 MARKER = "LOOP_SPEED_RESULT "
@@ -229,8 +229,8 @@ def summarise(key: str, runs: list[dict[str, Any]], stop_time: float) -> dict[st
 
 
 def markdown(document: dict[str, Any]) -> str:
-    lines = ["| row | step [s] | loop | median wall [s] | us / step | ratio to baseline | real-time factor "
-             "| median CPU [s] | CPU ratio |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = [("| row | step [s] | loop | median wall [s] | us / step | ratio to baseline | real-time factor "
+              "| median CPU [s] | CPU ratio |"), "|---|---|---|---|---|---|---|---|---|"]
     for row in document["rows"].values():
         if row.get("median_wall_s") is None:
             lines.append(f"| {row['label']} | {row['step']:g} | - | failed: {row['error']} | | | | | |")
@@ -249,9 +249,10 @@ def markdown(document: dict[str, Any]) -> str:
         part = profile.get(key)
         if not part or not part.get("profile"):
             continue
-        lines += ["", f"Profile of {key} ({part['steps']} steps, ns per step; profiled step total "
-                  f"{part['profile']['step_ns']:.1f} ns; unprofiled run {part['wall_us_per_step']:.3f} us/step of "
-                  f"which setup {part['setup_s'] * 1e3:.1f} ms):", "", "| part | ns / step |", "|---|---|"]
+        heading = (f"Profile of {key} ({part['steps']} steps, ns per step; profiled step total "
+                   f"{part['profile']['step_ns']:.1f} ns; unprofiled run {part['wall_us_per_step']:.3f} us/step, "
+                   f"setup {part['setup_s'] * 1e3:.1f} ms):")
+        lines += ["", heading, "", "| part | ns / step |", "|---|---|"]
         lines += [f"| {name} | {value:.1f} |" for name, value in part["profile"]["per_step_ns"].items()]
     realtime = document.get("realtime")
     if realtime and realtime.get("realtime"):
