@@ -4,7 +4,8 @@
 
 Runs the three Python FMUs (1e-4 s communication step, 30 s by default) in
 
-  master       our master (fascdf.sim.master.run_system), recording every output every step
+  master       our master (fascdf.sim.master.run_system) with its Python loop, recording every
+               output every step (the compiled loop is measured by benchmarks/loop_speed.py)
   ssp          fmpy.ssp.simulation.simulate_ssp on the exported SSP (fascdf.ssp.export_ssp)
   container    fmpy's container FMU (fmpy.container_fmu) of the same three FMUs, run with
                fmpy.simulate_fmu
@@ -298,7 +299,7 @@ def child_master(args: argparse.Namespace) -> dict[str, Any]:
     overrides = dict(item.split("=", 1) for item in args.set or [])
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, args.record_interval, overrides)
     t0, c0 = time.perf_counter(), time.process_time()
-    result = run_system(system)
+    result = run_system(system, loop="python")  # issue 6's master; the compiled loop: loop_speed.py
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"wall_s": wall, "cpu_s": cpu, "steps": result.steps_done, "simulated_s": result.steps_done * system.step,
             "indexes": compute_indexes(system, result) if result.completed else None,
@@ -689,7 +690,7 @@ def child_profile_stub(args: argparse.Namespace) -> dict[str, Any]:
         if interval == "all":
             system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, record_interval=system.steps)
         _StubInstance.created = 0
-        out[label] = _timed(lambda: master.run_system(system))
+        out[label] = _timed(lambda: master.run_system(system, loop="python"))
         if _StubInstance.created == 0:
             raise RuntimeError("run_system did not instantiate through the stub; fascdf.master changed how it "
                                "creates instances (update child_profile_stub)")

@@ -120,6 +120,11 @@ def run_system(system: System, progress: ProgressCallback | None = None,
                 raise SimulationError(name, "", start, f"instantiation failed ({_messages(failure)})") from None
         _initialise(system, instances, slot_of, current)
         plans = build_plans(system, instances, slot_of, per_slot_bounds)
+        if chosen == "native":
+            without = [n for n, i in instances.items() if getattr(i, "native_entry", lambda: None)() is None]
+            if without:  # an instance type that offers no C entry points
+                chosen, loop_note = "python", (f"compiled loop not used ({', '.join(without)}: no native entry "
+                                               "points); running the Python loop")
         times[0] = start
         samples[0] = [current[s] for s in record_slots]
         state.rows = 1
