@@ -46,7 +46,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from fascdf.files import atomic_write
+from fascdf.files import atomic_write  # noqa: E402 (after the sys.path entry)
 
 DEFAULT_OUT = ROOT / "benchmarks" / "results" / "loop_speed.json"
 MARKER = "LOOP_SPEED_RESULT "

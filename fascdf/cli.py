@@ -112,8 +112,8 @@ def command_run(args: argparse.Namespace) -> int:
         for key, value in indexes.items():
             print(f"{key:>12} = {value:.6g}" if value is not None else f"{key:>12} = n/a")
         rtf = result.steps_done * system.step / result.wall_time if result.wall_time else float("nan")
-        print(f"{result.steps_done} steps in {result.wall_time:.2f} s (real-time factor {rtf:.2f}, {result.loop} loop); "
-              f"results in {out}")
+        print(f"{result.steps_done} steps in {result.wall_time:.2f} s (real-time factor {rtf:.2f}, "
+              f"{result.loop} loop); results in {out}")
         if result.realtime is not None:
             print(summary_line(result.realtime), flush=True)
     if not result.completed:

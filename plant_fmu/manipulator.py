@@ -6,7 +6,7 @@ Pure numerics (numpy/scipy, no FMI).
     mu' = W mu,  d1 = S mu                                               (16)
 
 d1 comes from the exosystem; mu is propagated exactly with expm(W dt). d2 is a bounded
-signal (the paper leaves it unknown; NOTES.md fixes the triangle used here). The
+signal (the paper leaves it unknown; docs/paper-notes.md fixes the triangle used here). The
 mechanical state [y, y'] is integrated with classical RK4 at fixed sub-steps of at
 most `max_substep`, with u held over the communication step. Every time instant is
 computed from an integer count (start + k * dt), never accumulated.
@@ -14,15 +14,13 @@ computed from an integer count (start + k * dt), never accumulated.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from scipy.linalg import expm
 
-from fascdf_common.manipulator import ManipulatorParameters
-
-D2_SHAPES = ("triangle", "square", "sine", "none")
+from fascdf_common.manipulator import D2_SHAPES, ManipulatorParameters
 
 #: Default RK4 sub-step: the paper's sampling period.
 DEFAULT_MAX_SUBSTEP = 1e-4
@@ -30,7 +28,7 @@ DEFAULT_MAX_SUBSTEP = 1e-4
 
 @dataclass(frozen=True)
 class BoundedDisturbance:
-    """d2(t): a periodic bounded signal, zero at t = 0 (NOTES.md conventions).
+    """d2(t): a periodic bounded signal, zero at t = 0 (docs/paper-notes.md conventions).
 
     triangle: A (2/pi) asin(sin(2 pi f t)); square: A sign(sin(2 pi f t)); sine: A sin(2 pi f t).
     """

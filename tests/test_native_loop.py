@@ -292,7 +292,8 @@ def test_realtime_statistics(toys: dict[str, Path], tmp_path: Path) -> None:
 
 
 # -- choosing the loop -----------------------------------------------------------------------------------
-def test_traced_runs_use_the_python_loop(toys: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_traced_runs_use_the_python_loop(toys: dict[str, Path], tmp_path: Path,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
     system = assemble(load_scenario(toy_scenario(tmp_path, toys)))
     assert choose_loop(system) == ("native", None)
     monkeypatch.setenv("FASCDF_FMI_TRACE", str(tmp_path / "trace.txt"))

@@ -17,18 +17,18 @@ import time
 from pathlib import Path
 
 import pytest
+from test_master import scenario_copy
 
 from fascdf.errors import UserError
 from fascdf.files import file_sha256
 from fascdf.sim.master import run_system
 from fascdf.sim.results import compute_indexes
 from fascdf.sim.scenario import load_scenario
+from fascdf.sim.system import assemble
 from fascdf.tools.sweep.cli import add_sweep_commands
 from fascdf.tools.sweep.plan import SweepSpec, draw_sample, parse_dist, parse_grid, plan_runs, sample_seeds
 from fascdf.tools.sweep.runner import run_sweep
 from fascdf.tools.sweep.table import read_table
-from fascdf.sim.system import assemble
-from test_master import scenario_copy
 
 GRID = ["--grid", "observer.alpha=1.5,2,3", "--grid", "controller.r=10,12"]
 SHORT = ["--stop-time", "0.5"]
@@ -37,7 +37,8 @@ INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
 TOY_SOURCE = '''
 import os
 
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 LEVEL = {level!r}
 
@@ -47,13 +48,14 @@ class SweepToy(BlockSlave):
 
     output_dependencies = {{"y": ()}}
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("y", "output", 0.0, "LEVEL * gain + offset"),
             VariableSpec("gain", "parameter", 1.0, "gain"),
             VariableSpec("offset", "parameter", 0.0, "offset"),
             VariableSpec("die", "parameter", 0.0, "os._exit(1) in do_step when > 0"),
-        ], **kwargs)
+        ]
 
     def on_initialization_input(self):
         self.values["y"] = LEVEL * self.values["gain"] + self.values["offset"]

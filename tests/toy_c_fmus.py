@@ -16,10 +16,17 @@ from fascdf.tools.build.archive import zip_bytes
 SOURCE = Path(__file__).parent / "native" / "toy_fmu.c"
 HEADERS = Path(__file__).resolve().parent.parent / "c" / "include"
 
-_PARAMETERS = """\
-    <{real} name="gain" valueReference="10" causality="parameter" variability="fixed" start="2"/>
-    <{real} name="fault_time" valueReference="11" causality="parameter" variability="fixed" start="1e300"/>
-    <{real} name="fault_kind" valueReference="12" causality="parameter" variability="fixed" start="0"/>"""
+_PARAMETERS = {"gain": (10, "2"), "fault_time": (11, "1e300"), "fault_kind": (12, "0")}
+
+
+def _parameters(version: int) -> str:
+    if version == 3:
+        form = '    <Float64 name="{0}" valueReference="{1}" causality="parameter" variability="fixed" start="{2}"/>'
+    else:
+        form = ('    <ScalarVariable name="{0}" valueReference="{1}" causality="parameter" variability="fixed">'
+                '<Real start="{2}"/></ScalarVariable>')
+    return "\n".join(form.format(name, vr, start) for name, (vr, start) in _PARAMETERS.items())
+
 
 FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{{toy3}}">
@@ -51,14 +58,14 @@ FMI2_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{{toy2}}">
   <CoSimulation modelIdentifier="{name}" canHandleVariableCommunicationStepSize="true"/>
   <ModelVariables>
-    <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
-    <ScalarVariable name="w" valueReference="2" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="w" valueReference="2" causality="input" variability="continuous">
+      <Real start="0"/></ScalarVariable>
     <ScalarVariable name="y" valueReference="3" causality="output" variability="continuous"><Real/></ScalarVariable>
     <ScalarVariable name="s" valueReference="4" causality="output" variability="continuous"><Real/></ScalarVariable>
     <ScalarVariable name="c" valueReference="5" causality="output" variability="continuous"><Real/></ScalarVariable>
-    <ScalarVariable name="gain" valueReference="10" causality="parameter" variability="fixed"><Real start="2"/></ScalarVariable>
-    <ScalarVariable name="fault_time" valueReference="11" causality="parameter" variability="fixed"><Real start="1e300"/></ScalarVariable>
-    <ScalarVariable name="fault_kind" valueReference="12" causality="parameter" variability="fixed"><Real start="0"/></ScalarVariable>
+{parameters}
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -87,10 +94,10 @@ def build_toy(folder: Path, version: int, name: str) -> Path:
                     "-fvisibility=hidden", f"-DTOY_FMI={version}", f"-I{HEADERS / f'fmi{version}'}", str(SOURCE),
                     "-o", str(library), "-lm"], check=True, capture_output=True)
     if version == 3:
-        description = FMI3_DESCRIPTION.format(name=name, parameters=_PARAMETERS.format(real="Float64"))
+        description = FMI3_DESCRIPTION.format(name=name, parameters=_parameters(3))
         platform = "x86_64-linux"
     else:
-        description = FMI2_DESCRIPTION.format(name=name)
+        description = FMI2_DESCRIPTION.format(name=name, parameters=_parameters(2))
         platform = "linux64"
     path = folder / f"{name}.fmu"
     path.write_bytes(zip_bytes({"modelDescription.xml": description.encode(),

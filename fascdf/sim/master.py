@@ -189,7 +189,8 @@ def _run_python(system: System, plans: list[ComponentPlan], current: list[float]
                     instance.do_step(t, h)
                     instance.get_reals(plan.out_vrs, plan.out_values, plan.n_out)
                 except FmiCallError as failure:
-                    raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
+                    raise SimulationError(instance.name, "", t,
+                                          f"{failure.function} failed ({_messages(failure)})") from None
                 out = plan.out_values[:]
                 if not math.isfinite(sum(out)):
                     bad = next(((i, v) for i, v in enumerate(out) if not math.isfinite(v)), None)
