@@ -25,8 +25,8 @@ run for the fixed cost: where the time of a step goes.
 --realtime-stop-time: `fascdf run paper_sim_d2_c --realtime 1` at 1e-4 s through the CLI
 (metrics.json and its console summary line), with `uptime` before and after.
 
-The FMUs are built into a temporary folder with `fascdf build --out` (the repository's
-fmus/ is never read or written). Results: benchmarks/results/loop_speed.json (atomic).
+The FMUs are built into a temporary folder (`fascdf build --no-c --out` and
+`python -m fascdf.tools.build.compiled --out`); the repository's fmus/ is never read or written. Results: benchmarks/results/loop_speed.json (atomic).
 """
 from __future__ import annotations
 
@@ -84,12 +84,12 @@ def assemble_row(fmu_dir: Path, scenario: str, stop_time: float, step: float) ->
     return assemble(loaded, {}, stop_time, step, swaps=swaps)
 
 
-def scenario_copy(fmu_dir: Path, scenario: str, folder: Path) -> Path:
-    """The scenario file with its FMU paths pointing at fmu_dir (for the CLI run)."""
-    text = (ROOT / "scenarios" / f"{scenario}.toml").read_text().replace('"../fmus/', f'"{fmu_dir.as_posix()}/')
-    path = folder / f"{scenario}.toml"
-    path.write_text(text)
-    return path
+def swap_options(fmu_dir: Path, scenario: str) -> list[str]:
+    """`fascdf run` options that take every component's FMU from fmu_dir."""
+    from fascdf.sim.scenario import load_scenario
+
+    loaded = load_scenario(ROOT / "scenarios" / f"{scenario}.toml")
+    return [f"--swap={name}={(fmu_dir / c.fmu.name).resolve()}" for name, c in loaded.components.items()]
 
 
 # -- children ---------------------------------------------------------------------------------------------
@@ -136,12 +136,12 @@ def child_realtime(fmu_dir: Path, stop_time: float, work: Path) -> dict[str, Any
 
     from fascdf.cli import main
 
-    path = scenario_copy(fmu_dir, "paper_sim_d2_c", work)
     console = io.StringIO()
     uptime_before = subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
     with contextlib.redirect_stdout(console):
-        code = main(["run", str(path), "--realtime", "1", "--stop-time", str(stop_time), "--step", "1e-4",
-                     "--no-figures", "--out", str(work / "realtime")])
+        code = main(["run", str(ROOT / "scenarios" / "paper_sim_d2_c.toml"), *swap_options(fmu_dir, "paper_sim_d2_c"),
+                     "--realtime", "1", "--stop-time", str(stop_time), "--step", "1e-4", "--no-figures",
+                     "--out", str(work / "realtime")])
     uptime_after = subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
     run = json.loads((work / "realtime" / "metrics.json").read_text())["run"]
     summary = [line for line in console.getvalue().splitlines() if line.startswith("real time x")]
@@ -207,10 +207,12 @@ def machine() -> dict[str, Any]:
 
 
 def build_fmus(folder: Path) -> list[str]:
-    done = subprocess.run([sys.executable, "-m", "fascdf", "build", "--out", str(folder)], capture_output=True,
-                          text=True, cwd=str(ROOT), check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"fascdf build failed: {done.stderr.strip()}")
+    """The pythonfmu blocks (`fascdf build --no-c`) and the compiled ones (fascdf.tools.build.compiled)."""
+    for command in (["-m", "fascdf", "build", "--no-c", "--out", str(folder)],
+                    ["-m", "fascdf.tools.build.compiled", "--out", str(folder)]):
+        done = subprocess.run([sys.executable, *command], capture_output=True, text=True, cwd=str(ROOT), check=False)
+        if done.returncode != 0:
+            raise SystemExit(f"{' '.join(command[1:3])} failed: {done.stderr.strip()}")
     return sorted(p.name for p in folder.glob("*.fmu"))
 
 
