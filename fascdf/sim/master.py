@@ -3,6 +3,11 @@
 Knows nothing about the blocks: it follows the schedule derived from the FMUs' model
 structure (fascdf.schedule). Time is the integer count k of communication steps;
 t_k = start + k h is computed, never accumulated.
+
+The steps run in one of two loops over the same plans (fascdf.sim.plan): the compiled one
+(c/master_loop via fascdf.sim.native_loop: many steps per call into C, the default when it
+can run the system) or the Python one below, its reference. Both give the same bits, stop
+at the same step with the same message, and report the same pacing statistics.
 """
 from __future__ import annotations
 
