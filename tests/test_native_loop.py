@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_fmi3 import fmu3_dir  # noqa: F401 (the FMI 3 build, a session fixture)
 from test_master import scenario_copy
 from toy_c_fmus import build_toy
 
@@ -37,21 +36,23 @@ REPO = Path(__file__).resolve().parent.parent
 INTERRUPT_SLAVE = '''
 import os
 import signal
-from fascdf_common.fmi_slave import BlockSlave, VariableSpec
+from fascdf_common.block_glue import VariableSpec
+from fascdf_common.fmi2_slave import BlockSlave
 
 
 class ToyInterrupt(BlockSlave):
     """y = t + h; sends itself SIGINT (as a Ctrl-C would) or fails, from a given time on."""
 
     output_dependencies = {"y": ()}
+    sent = False
 
-    def __init__(self, **kwargs):
-        super().__init__([
+    @classmethod
+    def variables(cls):
+        return [
             VariableSpec("y", "output", 0.0, "t + h"),
             VariableSpec("interrupt_at", "parameter", 1e300, "SIGINT from this time on"),
             VariableSpec("fail_at", "parameter", 1e300, "doStep fails from this time on"),
-        ], **kwargs)
-        self.sent = False
+        ]
 
     def do_step(self, current_time, step_size):
         if current_time + step_size > self.values["fail_at"]:
@@ -134,19 +135,24 @@ def assert_same_bits(python: RunResult, native: RunResult) -> None:
 
 
 # -- the same bits ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("label", ["fmi2", "c_plant", "fmi3", "mixed"])
-def test_paper_system_same_bits(label: str, fmu_dir: Path, fmu3_dir: Path, tmp_path: Path) -> None:  # noqa: F811
+BLOCKS = (("plant", "Manipulator"), ("observer", "CdfObserver"), ("controller", "FasController"))
+
+
+@pytest.mark.parametrize("label", ["fmi2", "c_plant", "fmi3", "mixed", "compiled2", "compiled3", "compiled_mixed"])
+def test_paper_system_same_bits(label: str, fmu_dir: Path, fmu3_dir: Path, compiled_dirs: dict[int, Path],
+                                tmp_path: Path) -> None:
     """0.2 s of the paper system at 1e-4 s: FMI 2 (pythonfmu), with the compiled plant, FMI 3
-    (pythonfmu3, arrays), and FMI 3 plant with FMI 2 observer and controller."""
+    (pythonfmu3, arrays), FMI 3 plant with FMI 2 observer and controller, the three compiled
+    blocks in FMI 2 and in FMI 3, and compiled FMI 3 blocks with a pythonfmu controller."""
     path = scenario_copy("paper_sim_d2", fmu_dir, tmp_path)
     swaps: dict[str, Path] = {}
     if label == "c_plant":
-        from fascdf.tools.build.compiled import build_c_plant
-
-        swaps = {"plant": build_c_plant(tmp_path / "c")}
+        swaps = {"plant": compiled_dirs[2] / "ManipulatorC.fmu"}
+    elif label.startswith("compiled"):
+        folder = compiled_dirs[2 if label == "compiled2" else 3]
+        swaps = {name: folder / f"{fmu}C.fmu" for name, fmu in BLOCKS[:2 if label == "compiled_mixed" else 3]}
     elif label == "fmi3":
-        swaps = {name: fmu3_dir / f"{fmu}.fmu" for name, fmu in
-                 (("plant", "Manipulator"), ("observer", "CdfObserver"), ("controller", "FasController"))}
+        swaps = {name: fmu3_dir / f"{fmu}.fmu" for name, fmu in BLOCKS}
     elif label == "mixed":
         swaps = {"plant": fmu3_dir / "Manipulator.fmu"}
     system = assemble(load_scenario(path), {}, 0.2, swaps=swaps)
@@ -352,7 +358,7 @@ def test_library_cache_is_keyed_by_source_and_flags(tmp_path: Path, monkeypatch:
 
 
 # -- which binaries may run with the GIL released -------------------------------------------------------
-def test_python_binaries_that_take_the_gil(fmu_dir: Path, fmu3_dir: Path, toys: dict[str, Path],  # noqa: F811
+def test_python_binaries_that_take_the_gil(fmu_dir: Path, fmu3_dir: Path, toys: dict[str, Path],
                                            tmp_path: Path) -> None:
     for fmu in (fmu_dir / "Manipulator.fmu", fmu3_dir / "CdfObserver.fmu", toys["ToyA"], toys["ToyInterrupt"]):
         with zipfile.ZipFile(fmu) as archive:
