@@ -28,7 +28,9 @@
 
 /* Sleep only while more than this is left before a slot; the OS wakes a sleeper up to
    about 0.1 ms late, so the last stretch is spun (as the Pacer in master.py does). */
+#ifndef ML_SPIN_NS
 #define ML_SPIN_NS 1000000LL
+#endif
 
 ML_EXPORT int64_t ml_now_ns(void);
 
