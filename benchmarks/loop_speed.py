@@ -18,15 +18,17 @@ medians over the repeats, the ratio to the baseline's median from the same invoc
 the real-time factor (simulated / wall). Rows take turns (round robin), so a busy spell of
 the shared machine is spread over all of them; the load average is kept with every run.
 
---profile-stop-time: a run of the compiled system with the loop's profile hook on
-(fascdf.sim.native_loop.PROFILE; time stamp counter around every FMI call), plus a one-step
-run for the fixed cost: where the time of a step goes.
+--profile-stop-time: runs of the compiled system (and of the pythonfmu one) in the compiled
+loop with its profile hook on (fascdf.sim.native_loop.PROFILE; time stamp counter around
+every FMI call; the pass with the smallest step total of 3), plus a one-step run for the
+fixed cost: where the time of a step goes.
 
 --realtime-stop-time: `fascdf run paper_sim_d2_c --realtime 1` at 1e-4 s through the CLI
 (metrics.json and its console summary line), with `uptime` before and after.
 
-The FMUs are built into a temporary folder (`fascdf build --no-c --out` and
-`python -m fascdf.tools.build.compiled --out`); the repository's fmus/ is never read or written. Results: benchmarks/results/loop_speed.json (atomic).
+The FMUs (pythonfmu and compiled) are built into a temporary folder with `fascdf build
+--out`; the repository's fmus/ is never read or written. Results:
+benchmarks/results/loop_speed.json (written atomically).
 """
 from __future__ import annotations
 
@@ -67,6 +69,7 @@ TARGETS = [("compiled_native_loop", "ratio_to_baseline", 0.2, "<="),
            ("compiled_native_loop", "real_time_factor", 15.0, ">="),
            ("compiled_native_loop_1e-3", "real_time_factor", 100.0, ">=")]
 REALTIME_TARGET = 0.99
+PROFILE_PASSES = 3
 
 
 # -- shared -----------------------------------------------------------------------------------------------
@@ -118,14 +121,18 @@ def child_profile(fmu_dir: Path, stop_time: float) -> dict[str, Any]:
         _, scenario, step, _ = ROWS[key]
         one_step = run_system(assemble_row(fmu_dir, scenario, step, step), loop="native")
         plain = run_system(assemble_row(fmu_dir, scenario, stop_time, step), loop="native")
-        native_loop.PROFILE = {}
-        profiled = run_system(assemble_row(fmu_dir, scenario, stop_time, step), loop="native")
-        profile = dict(native_loop.PROFILE)
+        profiles = []
+        for _ in range(PROFILE_PASSES):  # the quietest pass: preemption only ever adds time
+            native_loop.PROFILE = {}
+            profiled = run_system(assemble_row(fmu_dir, scenario, stop_time, step), loop="native")
+            profiles.append((dict(native_loop.PROFILE), profiled.wall_time))
         native_loop.PROFILE = None
+        profile, profiled_wall = min(profiles, key=lambda p: p[0]["step_ns"])
         out[key] = {"stop_time_s": stop_time, "steps": plain.steps_done, "setup_s": one_step.wall_time,
                     "wall_s": plain.wall_time, "wall_us_per_step": plain.wall_time / plain.steps_done * 1e6,
                     "stepping_us_per_step": (plain.wall_time - one_step.wall_time) / plain.steps_done * 1e6,
-                    "profiled_wall_s": profiled.wall_time, "profile": profile}
+                    "profiled_wall_s": profiled_wall, "profile_passes": PROFILE_PASSES,
+                    "profile_step_ns_all_passes": [p[0]["step_ns"] for p in profiles], "profile": profile}
     out["load_after"] = load()
     return out
 
@@ -207,12 +214,11 @@ def machine() -> dict[str, Any]:
 
 
 def build_fmus(folder: Path) -> list[str]:
-    """The pythonfmu blocks (`fascdf build --no-c`) and the compiled ones (fascdf.tools.build.compiled)."""
-    for command in (["-m", "fascdf", "build", "--no-c", "--out", str(folder)],
-                    ["-m", "fascdf.tools.build.compiled", "--out", str(folder)]):
-        done = subprocess.run([sys.executable, *command], capture_output=True, text=True, cwd=str(ROOT), check=False)
-        if done.returncode != 0:
-            raise SystemExit(f"{' '.join(command[1:3])} failed: {done.stderr.strip()}")
+    """The pythonfmu and the compiled blocks (`fascdf build --out`)."""
+    done = subprocess.run([sys.executable, "-m", "fascdf", "build", "--out", str(folder)], capture_output=True,
+                          text=True, cwd=str(ROOT), check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"fascdf build failed: {done.stderr.strip()}")
     return sorted(p.name for p in folder.glob("*.fmu"))
 
 
