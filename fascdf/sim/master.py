@@ -99,9 +99,9 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     output beyond its bound ends the run like a non-finite one (divergence detection).
     """
     bounds = bounds or {}
-    per_slot_bounds_by_name = check_bounds(system, bounds)
+    bound_of = check_bounds(system, bounds)
     slot_of = slot_layout(system, bounds)
-    per_slot_bounds = slot_bounds(slot_of, per_slot_bounds_by_name)
+    per_slot_bounds = slot_bounds(slot_of, bound_of)
     chosen, loop_note = choose_loop(system, loop)
     current = [0.0] * len(slot_of)
     record_slots = [slot_of[tuple(n.split(".", 1))] for n in system.recorded]
