@@ -1,0 +1,269 @@
+"""Put the numbers of the committed result files into the docs.
+
+    python docs/generate.py            # rewrite every generated block
+    python docs/generate.py --check    # exit 1 if a block differs from its files (tests/test_docs.py)
+
+A generated block in a Markdown file is
+
+    <!-- BEGIN GENERATED name -->
+    ... (written by this script; do not edit)
+    <!-- END GENERATED name -->
+
+and `name` is one of RENDERERS below; each renderer reads committed JSON (docs/data/,
+tests/reference/, benchmarks/results/) and returns the block's Markdown. Numbers in the docs
+live in such blocks, so rerunning a benchmark or docs/data/make_paper_results.py and then
+this script updates the text from the files, never by hand.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCUMENTS = ("README.md", "docs/*.md", "benchmarks/README.md", "rig_fmu/README.md", "c/README.md")
+BLOCK = re.compile(r"(<!-- BEGIN GENERATED (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END GENERATED (?P=name) -->)",
+                   re.S)
+INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
+INDEX_HEADERS = "Delta_beta [rad] | Delta_delta [rad/s] | Delta_d [rad/s^2] | G_u [N^2 m^2 s]"
+
+
+def load(relative: str) -> Any:
+    return json.loads((ROOT / relative).read_text())
+
+
+def sig(value: float, digits: int = 3) -> str:
+    """value with `digits` significant digits, plain or scientific as reads best."""
+    if value == 0:
+        return "0"
+    text = f"{value:.{digits}g}"
+    return text.replace("e-0", "e-").replace("e+0", "e")
+
+
+def upper(value: float, digits: int = 2) -> str:
+    """A bound above value with `digits` significant digits (rounded up, for "below ..." text)."""
+    exponent = math.floor(math.log10(abs(value))) - digits + 1
+    return sig(math.ceil(value / 10.0 ** exponent) * 10.0 ** exponent, digits)
+
+
+def percent(value: float) -> str:
+    return f"{value:+.2f} %"
+
+
+# -- Section 5 (docs/results.md) ---------------------------------------------------------------
+def results_indexes() -> str:
+    results, table1 = load("docs/data/paper_results.json"), load("docs/data/paper_table1.json")
+    lines = [f"| run | {INDEX_HEADERS} |", "|---|---|---|---|---|"]
+    for name, entry in results["scenarios"].items():
+        lines.append(f"| `{name}` | " + " | ".join(f"{entry['indexes'][k]:.6g}" for k in INDEXES) + " |")
+    for case in table1["cases"].values():
+        lines.append(f"| Table 1, {case['label']} (rig) | " + " | ".join(f"{case[k]:.4f}" for k in INDEXES) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def results_compare() -> str:
+    results, table1 = load("docs/data/paper_results.json"), load("docs/data/paper_table1.json")
+    a, b = (results["scenarios"][n]["indexes"] for n in ("paper_exp_case1", "paper_exp_case2"))
+    stated = table1["stated_change_percent"]
+    rig_a, rig_b = (table1["cases"][n] for n in ("paper_exp_case1", "paper_exp_case2"))
+    lines = ["| case 1 against case 2 | " + " | ".join(("Delta_beta", "Delta_delta", "Delta_d", "G_u")) + " |",
+             "|---|---|---|---|---|",
+             "| simulation (`fascdf compare`) | " + " | ".join(percent((a[k] - b[k]) / b[k] * 100) for k in INDEXES)
+             + " |",
+             "| Table 1 (rig), computed | " + " | ".join(percent((rig_a[k] - rig_b[k]) / rig_b[k] * 100)
+                                                       for k in INDEXES) + " |",
+             "| Section 5.2, as stated | " + " | ".join(percent(stated[k]) for k in INDEXES) + " |"]
+    return "\n".join(lines) + "\n"
+
+
+def results_reference() -> str:
+    results, reference = load("docs/data/paper_results.json"), load("tests/reference/indexes.json")
+    lines = ["| scenario | " + " | ".join(INDEXES) + " |", "|---|---|---|---|---|"]
+    for name, entry in reference["scenarios"].items():
+        ours = results["scenarios"][name]["indexes"]
+        lines.append(f"| `{name}` | " + " | ".join(sig((ours[k] - entry["indexes"][k]) / entry["indexes"][k], 2)
+                                                 for k in INDEXES) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def results_no_d2() -> str:
+    tails = load("docs/data/paper_results.json")["scenarios"]["paper_sim_no_d2"]["tail_5s_max_abs"]
+    return (f"over the last 5 s: |beta| < {upper(tails['beta'])} rad, |delta| < {upper(tails['delta'])} rad/s, "
+            f"|d1 - d1_hat| < {upper(tails['d1'])} rad/s^2\n")
+
+
+def results_d1_windows() -> str:
+    scenarios = load("docs/data/paper_results.json")["scenarios"]
+    lines = ["| case | RMS of d1 - d1_hat, 0-2 s | 15-30 s |", "|---|---|---|"]
+    for name in ("paper_exp_case1", "paper_exp_case2"):
+        w = scenarios[name]["d1_error_rms"]
+        lines.append(f"| `{name}` | {sig(w['0-2 s'])} | {sig(w['15-30 s'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def results_alpha() -> str:
+    results = load("docs/data/paper_results.json")
+    lines = ["| alpha | RMS delta, simulated | predicted by (24) | RMS d1 - d1_hat, simulated | predicted by (24) "
+             "| RMS beta |", "|---|---|---|---|---|---|"]
+    for alpha, entry in results["alpha_tails"].items():
+        s, p = entry["simulated"], entry["predicted"]
+        lines.append(f"| {float(alpha):g} | {sig(s['delta'])} | {sig(p['delta'])} | {sig(s['d1'])} | {sig(p['d1'])} "
+                     f"| {sig(s['beta'])} |")
+    r = results["r_tails"]
+    lines.append("")
+    lines.append("RMS of beta over 15-30 s with alpha = 2: " +
+                 ", ".join(f"{sig(v['beta'], 2)} at r = {float(k):g}" for k, v in r.items()) + ".")
+    return "\n".join(lines) + "\n"
+
+
+# -- performance (docs/performance.md) ---------------------------------------------------------
+def newest(pattern: str) -> tuple[str, Any]:
+    """The newest dated result file matching pattern (names end in -YYYY-MM-DD.json)."""
+    paths = sorted((ROOT / "benchmarks" / "results").glob(pattern))
+    if not paths:
+        raise SystemExit(f"no benchmarks/results/{pattern}: run the benchmark first")
+    return paths[-1].relative_to(ROOT).as_posix(), json.loads(paths[-1].read_text())
+
+
+def bench_table() -> str:
+    name, document = newest("bench-*.json")
+    versions = ", ".join(f"{k} {v}" for k, v in document.get("versions", {}).items())
+    lines = [f"From [`{name}`](../{name}) ({document['date']}; {versions}):", "", document["table_markdown"].rstrip()]
+    return "\n".join(lines) + "\n"
+
+
+def bench_profile() -> str:
+    name, document = newest("bench-*.json")
+    if "profile_markdown" not in document:
+        return f"`{name}` has no profile (run the benchmark with --profile).\n"
+    return document["profile_markdown"].rstrip() + "\n"
+
+
+# -- the rig links (docs/rig.md, rig_fmu/README.md) ------------------------------------------------
+RIG_LINKS = "benchmarks/results/rig_links-2026-12-16.json"     # benchmarks/rig_links.py
+RIG_LINK_NAMES = {"udp": "UDP (datagrams)", "opcua": "OPC UA (asyncua)"}
+
+
+def rig_links_table() -> str:
+    document = load(RIG_LINKS)
+    rates, results = document["settings"]["rates_hz"], document["results"]
+    lines = [f"| link | lockstep round trip, median | p99 | lockstep steps/s, unpaced | free-running, steps on time "
+             f"at {' / '.join(f'{r:g}' for r in rates)} Hz | highest rate with 99 % on time |",
+             "|---|---|---|---|---|---|"]
+    for link, name in RIG_LINK_NAMES.items():
+        r = results[link]
+        lock, best = r["lockstep"], r["highest_rate_99pct_on_time_hz"]
+        on_time = " / ".join(f"{100 * r['free'][f'{rate:g}']['on_time_fraction_median']:.1f} %" for rate in rates)
+        lines.append(f"| {name} | {sig(lock['round_trip_median_ms'])} ms | {sig(lock['round_trip_p99_ms'], 2)} ms | "
+                     f"{lock['unpaced_steps_per_s']:.0f} | {on_time} | "
+                     f"{'none of these' if best is None else f'{best:g} Hz'} |")
+    before, after, v, s = document["load_before"], document["load_after"], document["versions"], document["settings"]
+    lines += ["", f"Measured {document['date']} ({RIG_LINKS}) on {document['cpu_count']} shared cores: load average "
+              f"{before['load_average'][0]:.1f} before and {after['load_average'][0]:.1f} after; a spinning loop saw "
+              f"{before['gaps_over_1ms_per_s']:.0f} and {after['gaps_over_1ms_per_s']:.0f} gaps > 1 ms per s "
+              f"(longest {max(before['longest_gap_ms'], after['longest_gap_ms']):.0f} ms). Python {v['python']}, "
+              f"asyncua {v['asyncua']}, cryptography {v['cryptography']}, commit {v['fascdf_commit']}; "
+              f"{s['repeats']} repeats (medians), lockstep {s['lockstep_steps']} steps of {s['lockstep_step_s']:g} s, "
+              f"free-running {s['free_seconds']:g} s per rate."]
+    return "\n".join(lines) + "\n"
+
+
+def rig_links_advice() -> str:
+    document = load(RIG_LINKS)
+    udp, opcua = document["results"]["udp"], document["results"]["opcua"]
+    loads = sorted((document["load_before"]["load_average"][0], document["load_after"]["load_average"][0]))
+
+    def on_time(result: dict, rate: float) -> str:
+        return f"{100 * result['free'][f'{rate:g}']['on_time_fraction_median']:.0f} %"
+
+    def best(result: dict) -> str:
+        rate = result["highest_rate_99pct_on_time_hz"]
+        return "no rate measured" if rate is None else f"{rate:g} Hz"
+
+    kept_fast = any(x["free"][f"{r:g}"]["on_time_fraction_median"] >= 0.99
+                    for r in document["settings"]["rates_hz"] if r >= 1000 for x in (udp, opcua))
+    ratio = opcua["lockstep"]["round_trip_median_ms"] / udp["lockstep"]["round_trip_median_ms"]
+    u_lock, o_lock = udp["lockstep"], opcua["lockstep"]
+    lines = [
+        "The paper's rig closes its loop at 1e-4 s (10 kHz) on the real-time target; the host link only",
+        f"supervises it. Measured above with load average {loads[0]:.1f} to {loads[1]:.1f} (a quieter machine "
+        "does better, a busier one worse):",
+        "",
+        "- **The fast loop stays on the rig's real-time target.** UDP's lockstep round trip is small",
+        f"  ({sig(u_lock['round_trip_median_ms'], 2)} ms median), so a deterministic lockstep co-simulation at the "
+        "paper's 1e-4 s",
+        "  works, at less than real time for the whole system; free-running, "
+        f"{'only some rates' if kept_fast else 'no rate'} from 1 kHz up kept 99 %",
+        "  of its steps on time here.",
+        "- **UDP** suits lockstep at any step size and free-running at a few hundred Hz on a busy machine",
+        f"  ({on_time(udp, 100)} on time at 100 Hz, {on_time(udp, 250)} at 250 Hz, {on_time(udp, 500)} at 500 Hz "
+        f"here; 99 % up to {best(udp)}).",
+        "  It has no security: loopback or a closed lab network.",
+        f"- **OPC UA** costs about {ratio:.0f} times UDP's lockstep round trip "
+        f"({sig(o_lock['round_trip_median_ms'], 2)} ms median, {sig(o_lock['round_trip_p99_ms'], 2)} ms p99;",
+        f"  {o_lock['unpaced_steps_per_s']:.0f} lockstep steps per second), so lockstep at 1e-3 s runs slower than "
+        "real time (still the",
+        f"  simulation's numbers); free-running it kept 99 % of its steps on time up to {best(opcua)} "
+        f"({on_time(opcua, 250)} at 250 Hz,",
+        f"  {on_time(opcua, 500)} at 500 Hz). It suits what the paper's host link does: supervision at up to "
+        f"{best(opcua)} (set points,",
+        "  monitoring, parameters) over a standard, secured link, against a rig whose own controller runs the fast "
+        "loop.",
+    ]
+    return "\n".join(lines) + "\n"
+
+RENDERERS: dict[str, Callable[[], str]] = {
+    "bench-table": bench_table,
+    "bench-profile": bench_profile,
+    "results-indexes": results_indexes,
+    "results-compare": results_compare,
+    "results-reference": results_reference,
+    "results-no-d2": results_no_d2,
+    "results-d1-windows": results_d1_windows,
+    "results-alpha": results_alpha,
+    "rig-links-table": rig_links_table,
+    "rig-links-advice": rig_links_advice,
+}
+
+
+def documents() -> list[Path]:
+    return sorted({p for pattern in DOCUMENTS for p in ROOT.glob(pattern)})
+
+
+def render(text: str, where: Path) -> str:
+    def block(match: re.Match[str]) -> str:
+        name = match.group("name")
+        if name not in RENDERERS:
+            raise SystemExit(f"{where}: generated block {name!r} has no renderer in docs/generate.py")
+        return match.group(1) + RENDERERS[name]() + match.group(4)
+
+    return BLOCK.sub(block, text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="report stale blocks, write nothing")
+    args = parser.parse_args(argv)
+    stale = []
+    for path in documents():
+        text = path.read_text()
+        new = render(text, path)
+        if new != text:
+            stale.append(path.relative_to(ROOT).as_posix())
+            if not args.check:
+                path.write_text(new)
+    if args.check and stale:
+        print(f"stale generated blocks in {', '.join(stale)}: run python docs/generate.py", file=sys.stderr)
+        return 1
+    for name in stale:
+        print(f"updated {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
