@@ -199,15 +199,13 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
     }
     if (s->profile)
         s->profile[3 * i + ML_CALL_GET] += ml_ticks() - mark;
+    /* one pass in output order: the first output that is non-finite or beyond its bound
+       (NaN fails both comparisons) is the one reported, as in the Python loop */
     const double *values = c->out_values;
-    for (int32_t j = 0; j < c->n_out; j++) {
-        if (!isfinite(values[j]))
-            return fail_value(out, ML_NON_FINITE, i, j, values[j]);
-    }
     const double *bounds = s->bounds + c->first_slot;
     for (int32_t j = 0; j < c->n_out; j++) {
-        if (fabs(values[j]) > bounds[j])
-            return fail_value(out, ML_BOUND, i, j, values[j]);
+        if (!(values[j] >= -bounds[j] && values[j] <= bounds[j]))
+            return fail_value(out, isfinite(values[j]) ? ML_BOUND : ML_NON_FINITE, i, j, values[j]);
     }
     double *published = current + c->first_slot;
     for (int32_t j = 0; j < c->n_out; j++)

@@ -24,8 +24,8 @@ enum {
     ML_DONE = 0,          /* k_end reached */
     ML_STOPPED = 1,       /* the stop flag was set (Ctrl-C) before step k */
     ML_STATUS = 2,        /* an FMI call returned a status above Warning */
-    ML_NON_FINITE = 3,    /* an output became NaN or infinite */
-    ML_BOUND = 4,         /* an output left its bound (|value| > bound) */
+    ML_NON_FINITE = 3,    /* an output became NaN or infinite (the first offending one in order) */
+    ML_BOUND = 4,         /* an output left its bound (|value| > bound; the first offending one) */
     ML_TERMINATED = 5,    /* fmi3DoStep set terminateSimulation or earlyReturn */
     ML_BAD_INPUT = 6      /* inconsistent structures (a bug on the Python side) */
 };

@@ -197,13 +197,8 @@ def _run_python(system: System, plans: list[ComponentPlan], current: list[float]
                     raise SimulationError(instance.name, "", t,
                                           f"{failure.function} failed ({_messages(failure)})") from None
                 out = plan.out_values[:]
-                if not math.isfinite(sum(out)):
-                    bad = next(((i, v) for i, v in enumerate(out) if not math.isfinite(v)), None)
-                    if bad is not None:  # (a sum of finite values can overflow)
-                        raise SimulationError(instance.name, plan.output_names[bad[0]], t + h, f"became {bad[1]}")
-                for i, bound, name in plan.bounded:
-                    if abs(out[i]) > bound:
-                        raise SimulationError(instance.name, name, t + h, _beyond(out[i], bound))
+                if out and (not math.isfinite(sum(out)) or max(out) > plan.limit or min(out) < -plan.limit):
+                    _check_outputs(plan, out, t + h)  # (a sum of finite values can overflow: then no raise)
                 current[plan.first_slot:plan.end_slot] = out
             steps_done = state.steps_done = k + 1
             if steps_done % interval == 0:
@@ -266,17 +261,21 @@ def _raise_outcome(native: Any, outcome: Any, start: float, h: float) -> None:
             instance.report_stop(t, h)
     except FmiCallError as failure:
         raise SimulationError(instance.name, "", t, f"{failure.function} failed ({_messages(failure)})") from None
-    name = plan.output_names[outcome.index]
-    if outcome.code == NON_FINITE:
-        raise SimulationError(instance.name, name, t + h, f"became {outcome.value}")
-    if outcome.code == BOUND:
-        raise SimulationError(instance.name, name, t + h, _beyond(outcome.value, native.bounds[plan.first_slot
-                                                                                              + outcome.index]))
-    raise RuntimeError(f"the compiled loop returned code {outcome.code} (a bug in fascdf)")
+    if outcome.code in (NON_FINITE, BOUND):
+        _check_outputs(plan, plan.out_values[:], t + h)   # the Python loop's own check and message
+    raise RuntimeError(f"the compiled loop returned code {outcome.code} at step {outcome.steps_done} "
+                       "(a bug in fascdf)")
 
 
-def _beyond(value: float, bound: float) -> str:
-    return f"became {value!r}, beyond its bound |value| <= {bound!r} (diverged)"
+def _check_outputs(plan: ComponentPlan, out: list[float], t: float) -> None:
+    """Raise SimulationError for the first output (in slot order) that is non-finite or beyond
+    its bound; both loops report through here, so their messages are the same."""
+    for name, value, bound in zip(plan.output_names, out, plan.bounds):
+        if -bound <= value <= bound:
+            continue
+        problem = f"became {value}" if not math.isfinite(value) else \
+            f"became {value!r}, beyond its bound |value| <= {bound!r} (diverged)"
+        raise SimulationError(plan.instance.name, name, t, problem)
 
 
 class _StopRequest:

@@ -35,7 +35,8 @@ class ComponentPlan:
     output_names: list[str]
     first_slot: int
     end_slot: int
-    bounded: list[tuple[int, float, str]]  # (output index, bound on |value|, name): finite bounds only
+    bounds: list[float]                    # bound on |value| of each output, in slot order (+inf: none)
+    limit: float                           # the smallest of them: one comparison per step when all is well
 
 
 @dataclass
@@ -99,10 +100,9 @@ def build_plans(system: System, instances: dict[str, InstanceBase], slot_of: dic
         output_names = [v for (c, v) in slot_of if c == name]  # contiguous slots, in order
         out_vrs, out_values, n_out = instance.real_buffers(output_names)
         first = slot_of[(name, output_names[0])] if output_names else 0
-        bounded = [(i, per_slot_bounds[first + i], output) for i, output in enumerate(output_names)
-                   if math.isfinite(per_slot_bounds[first + i])]
+        own = per_slot_bounds[first:first + len(output_names)]
         plans.append(ComponentPlan(instance, in_vrs, in_values, n_in, held, direct, out_vrs, out_values, n_out,
-                                   output_names, first, first + len(output_names), bounded))
+                                   output_names, first, first + len(output_names), own, min(own, default=math.inf)))
     return plans
 
 
