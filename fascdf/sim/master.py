@@ -351,4 +351,5 @@ def _initialise(system: System, instances: dict[str, InstanceBase], slot_of: dic
             instances[name].call("exitInitializationMode")
             read_outputs(name)
     except FmiCallError as failure:
-        raise SimulationError(failure.instance, "", start, f"{failure.function} failed ({_messages(failure)})") from None
+        raise SimulationError(failure.instance, "", start,
+                              f"{failure.function} failed ({_messages(failure)})") from None
