@@ -4,7 +4,8 @@
 
 Runs the three Python FMUs (1e-4 s communication step, 30 s by default) in
 
-  master       our master (fascdf.sim.master.run_system), recording every output every step
+  master       our master (fascdf.sim.master.run_system) with its Python loop, recording every
+               output every step (the compiled loop is measured by benchmarks/loop_speed.py)
   ssp          fmpy.ssp.simulation.simulate_ssp on the exported SSP (fascdf.ssp.export_ssp)
   container    fmpy's container FMU (fmpy.container_fmu) of the same three FMUs, run with
                fmpy.simulate_fmu

@@ -268,7 +268,7 @@ def child_profile_stub(args: argparse.Namespace) -> dict[str, Any]:
         if interval == "all":
             system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, record_interval=system.steps)
         _StubInstance.created = 0
-        out[label] = _timed(functools.partial(master.run_system, system))
+        out[label] = _timed(functools.partial(master.run_system, system, loop="python"))
         if _StubInstance.created == 0:
             raise RuntimeError("run_system did not instantiate through the stub; fascdf.master changed how it "
                                "creates instances (update child_profile_stub)")

@@ -16,7 +16,7 @@ def child_master(args: argparse.Namespace) -> dict[str, Any]:
     overrides = dict(item.split("=", 1) for item in args.set or [])
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, args.record_interval, overrides)
     t0, c0 = time.perf_counter(), time.process_time()
-    result = run_system(system)
+    result = run_system(system, loop="python")  # issue 6's master; the compiled loop: loop_speed.py
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"wall_s": wall, "cpu_s": cpu, "steps": result.steps_done, "simulated_s": result.steps_done * system.step,
             "indexes": compute_indexes(system, result) if result.completed else None,

@@ -163,7 +163,9 @@ def test_divergence_stops_with_component_variable_and_time(paper: Path, tmp_path
 @pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 def test_ctrl_c_keeps_results_and_marks_incomplete(paper: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
-    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out)],
+    # the Python loop over 60 s takes about 13 s here, so the signal comes while it steps
+    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out),
+                                "--loop", "python", "--stop-time", "60"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert process.stdout.readline().startswith("running ")  # the run has started
     time.sleep(2.0)
@@ -173,6 +175,6 @@ def test_ctrl_c_keeps_results_and_marks_incomplete(paper: Path, tmp_path: Path) 
     assert "Traceback" not in err
     metrics = json.loads((tmp_path / "out.incomplete" / "metrics.json").read_text())
     assert metrics["run"]["completed"] is False and "interrupted (Ctrl-C)" in metrics["run"]["error"]
-    assert 0 < metrics["run"]["steps_done"] < 300000
+    assert 0 < metrics["run"]["steps_done"] < 600000
     assert not out.exists()
     assert not [p for p in tmp_path.rglob("*") if ".part" in p.name or ".running-" in p.name]

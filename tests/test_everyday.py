@@ -217,7 +217,7 @@ def test_realtime_run_prints_its_lateness_summary(fmu_dir: Path, tmp_path: Path)
     done = cli(["run", str(path), "--stop-time", "0.2", "--step", "1e-3", "--realtime", "1", "--no-figures",
                 "--out", "out"], tmp_path)
     assert done.returncode == 0, done.stderr
-    line = next(line for line in done.stdout.splitlines() if line.startswith("realtime x1: "))
-    assert "of 1000.0 steps/s" in line and "late step(s)" in line and "lateness max" in line
+    line = next(line for line in done.stdout.splitlines() if line.startswith("real time x1: "))
+    assert "on time" in line and "steps late" in line and "lateness p99" in line and "of 1000 Hz" in line
     stats = json.loads((tmp_path / "out" / "metrics.json").read_text())["run"]["realtime"]
     assert line == realtime_summary(stats)

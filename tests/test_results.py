@@ -98,7 +98,9 @@ def test_diverging_run_is_a_failure_and_leaves_the_result_untouched(paper: Path,
 def test_interrupted_run_leaves_the_complete_result_untouched(paper: Path, complete: tuple[Path, dict[str, str]],
                                                               tmp_path: Path, stop: int, code: int) -> None:
     out, before = complete
-    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out)],
+    # the Python loop over 60 s takes about 13 s here, so the signal comes while it steps
+    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", str(paper), "--out", str(out),
+                                "--loop", "python", "--stop-time", "60"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert process.stdout.readline().startswith("running ")
     time.sleep(3.0)  # usually stepping by then; stopped during setup is handled the same way
@@ -111,7 +113,7 @@ def test_interrupted_run_leaves_the_complete_result_untouched(paper: Path, compl
     assert err.startswith(f"error: interrupted ({name}) at t = ")
     partial = partial_folder(err)
     metrics = json.loads((partial / "metrics.json").read_text())
-    assert metrics["run"]["status"] == "interrupted" and 0 <= metrics["run"]["steps_done"] < 300000
+    assert metrics["run"]["status"] == "interrupted" and 0 <= metrics["run"]["steps_done"] < 600000
     rows = (partial / "signals.csv").read_text().splitlines()
     done = metrics["run"]["steps_done"]
     assert rows[0].startswith("time,") and len(rows) - 1 in (done, done + 1)  # header, (t0,) each step done

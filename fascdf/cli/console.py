@@ -48,13 +48,10 @@ def progress_reporter(total: int, quiet: bool, stream: IO[str] | None = None,
 
 
 def realtime_summary(stats: dict[str, Any] | None) -> str | None:
-    """One line on the pacing of a --realtime run (None for an unpaced run)."""
-    if not stats:
-        return None
-    late, overruns = int(stats.get("late_steps", 0)), int(stats.get("overruns", 0))
-    return (f"realtime x{stats['factor']:g}: {stats['achieved_rate_hz']:.1f} of {stats['target_rate_hz']:.1f} "
-            f"steps/s; {late} late step(s), {overruns} overrun(s) (late by more than a step), lateness max "
-            f"{stats.get('max_lateness_s', 0.0) * 1e3:.3f} ms, mean {stats.get('mean_lateness_s', 0.0) * 1e3:.3f} ms")
+    """One line on the pacing of a --realtime run (None for an unpaced run), either loop."""
+    from fascdf.sim.realtime import summary_line
+
+    return summary_line(stats) if stats else None
 
 
 def index_lines(indexes: dict[str, float | None]) -> list[str]:

@@ -92,11 +92,18 @@ def command_build(args: argparse.Namespace) -> int:
                             "install a C compiler (cc), or pass --no-c to build the Python FMUs only") from None
     for path in paths:
         print(f"built {path}")
+    if not args.no_c:
+        from fascdf.sim.loop_library import LoopLibraryUnavailable, library_path
+
+        try:
+            print(f"compiled loop of the master: {library_path()}")
+        except LoopLibraryUnavailable as error:
+            print(f"warning: {error}; `fascdf run` will use the Python loop", file=sys.stderr)
     return 0
 
 
 def command_run(args: argparse.Namespace) -> int:
-    from fascdf.sim.master import run_system
+    from fascdf.sim.master import choose_loop, run_system
     from fascdf.sim.results import compute_indexes, metrics_document, write_figures, write_metrics, write_signals_csv
     from fascdf.sim.run_folder import ResultFolder
 
@@ -107,13 +114,17 @@ def command_run(args: argparse.Namespace) -> int:
     folder = ResultFolder(target)
     for warning in system.warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    loop, loop_note = choose_loop(system, args.loop)
+    if loop_note:
+        print(f"warning: {loop_note}", file=sys.stderr)
     staging = folder.create()
     if not args.quiet:
-        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s", flush=True)
+        print(f"running {system.scenario.name}: {system.steps} steps of {system.step:g} s ({loop} loop)", flush=True)
     try:
         progress, close = console.progress_reporter(system.steps, args.quiet)
         try:
-            result = run_system(system, progress, realtime=args.realtime)
+            result = run_system(system, progress, realtime=args.realtime, loop=loop)
+            result.loop_note = result.loop_note or loop_note
         finally:
             close()
         indexes = compute_indexes(system, result) if result.completed else dict.fromkeys(system.scenario.indexes)
@@ -143,7 +154,8 @@ def command_run(args: argparse.Namespace) -> int:
             print(line)
         if pacing:
             print(pacing)
-        print(f"{console.speed_line(result.steps_done, system.step, result.wall_time)}; results in {place}")
+        print(f"{console.speed_line(result.steps_done, system.step, result.wall_time)}, {result.loop} loop; "
+              f"results in {place}")
     return 0
 
 
@@ -189,6 +201,9 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None, metavar="FACTOR",
                      help="pace the run against the wall clock: FACTOR simulated seconds per second (default 1); "
                           "prints the lateness summary")
+    run.add_argument("--loop", choices=("native", "python"), default="auto",
+                     help="the step loop: native (compiled, the default when it can run the system) or python; "
+                          "both give the same numbers")
     run.set_defaults(func=command_run)
 
     explain = sub.add_parser("explain", help="print the co-simulation schedule and why")

@@ -81,6 +81,8 @@ def metrics_document(system: System, result: RunResult, indexes: dict[str, float
             "warnings": result.warnings,
             "realtime": result.realtime,
             "figures": system.scenario.figure_specs,
+            "loop": result.loop,
+            "loop_note": result.loop_note,
         },
     }
 
