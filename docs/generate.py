@@ -299,10 +299,15 @@ def observer_input_hold() -> str:
 def sweep_throughput() -> str:
     name, document = newest("sweep_throughput-*.json")
     rows = document["rows"]
-    lines = ["| workers | runs | wall time [s] | runs per minute |", "|---|---|---|---|"]
-    lines += [f"| {r['workers']} | {r['runs']} | {r['wall_s']:.1f} | {r['runs_per_minute']:.1f} |" for r in rows]
-    lines += ["", f"2 workers against 1: {document['speedup_2_over_1']:.2f}x, load average "
-              f"{document['load_average'][0]:.1f} ([`{name}`](../{name}))."]
+    lines = ["| blocks | workers | runs | wall time [s] | runs per minute |", "|---|---|---|---|---|"]
+    lines += [f"| {r.get('blocks', 'pythonfmu')} | {r['workers']} | {r['runs']} | {r['wall_s']:.1f} | "
+              f"{r['runs_per_minute']:.1f} |" for r in rows]
+    lines += ["", f"pythonfmu blocks, 2 workers against 1: {document['speedup_2_over_1']:.2f}x"]
+    if "compiled_over_pythonfmu" in document:
+        lines[-1] += "; compiled against pythonfmu blocks: " + ", ".join(
+            f"{ratio:.1f}x with {w} worker{'s' if w != '1' else ''}"
+            for w, ratio in document["compiled_over_pythonfmu"].items())
+    lines[-1] += f"; load average {document['load_average'][0]:.1f} ([`{name}`](../{name}))."
     return "\n".join(lines) + "\n"
 
 
