@@ -1,6 +1,6 @@
 """Per-step cost of the three numerical cores and their FMU classes: former cores against the plain-float ones.
 
-    python benchmarks/core_speed.py [--stop-time 30] [--repeats 5] [--out benchmarks/results/core_speed.json]
+    python benchmarks/core_speed.py [--stop-time 30] [--repeats 5] [--out FILE.json]
 
 Everything is measured in one fresh interpreter (the script runs itself with --child),
 so both implementations see the same machine state; the parent prints the table and
@@ -51,7 +51,8 @@ for folder in (ROOT, TESTS):
 
 from fascdf.files import atomic_write  # noqa: E402 (after the path setup)
 
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "core_speed.json"
+#: a dated file per run, so the docs can cite a run that a rerun does not overwrite
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / f"core_speed-{datetime.datetime.now(datetime.UTC):%Y-%m-%d}.json"
 MARKER = "CORE_SPEED_RESULT "
 TARGET_RATIO = 0.5
 #: the rows the target applies to: each core's per-step cost, called alone and with its outputs read

@@ -28,7 +28,7 @@ fixed cost: where the time of a step goes.
 
 The FMUs (pythonfmu and compiled) are built into a temporary folder with `fascdf build
 --out`; the repository's fmus/ is never read or written. Results:
-benchmarks/results/loop_speed.json (written atomically).
+benchmarks/results/loop_speed-<UTC date>.json (written atomically).
 """
 from __future__ import annotations
 
@@ -50,7 +50,8 @@ if str(ROOT) not in sys.path:
 
 from fascdf.files import atomic_write  # noqa: E402 (after the sys.path entry)
 
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "loop_speed.json"
+#: a dated file per run, so the docs can cite a run that a rerun does not overwrite
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / f"loop_speed-{time.strftime('%Y-%m-%d', time.gmtime())}.json"
 MARKER = "LOOP_SPEED_RESULT "
 CHILD_TIMEOUT = 3600.0
 
@@ -311,8 +312,9 @@ def parent_main(args: argparse.Namespace) -> int:
     document["load_at_end"] = load()
     document["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     out = Path(args.out)
+    document["table_markdown"] = markdown(document)
     atomic_write(out, json.dumps(document, indent=2) + "\n")
-    print(markdown(document))
+    print(document["table_markdown"])
     print(f"\nwrote {out}")
     return 0
 

@@ -144,6 +144,21 @@ def bench_table() -> str:
     return "\n".join(lines) + "\n"
 
 
+def dated_table(pattern: str) -> str:
+    """A benchmark's own Markdown (its table_markdown), from its newest dated file."""
+    name, document = newest(pattern)
+    return (f"From [`{name}`](../{name}) ({document['date'][:10]}):\n\n"
+            + document["table_markdown"].rstrip() + "\n")
+
+
+def loop_speed_table() -> str:
+    return dated_table("loop_speed-*.json")
+
+
+def core_speed_table() -> str:
+    return dated_table("core_speed-*.json")
+
+
 def bench_profile() -> str:
     name, document = newest("bench-*.json")
     if "profile_markdown" not in document:
@@ -312,6 +327,8 @@ def sweep_throughput() -> str:
 
 
 RENDERERS: dict[str, Callable[[], str]] = {
+    "loop-speed-table": loop_speed_table,
+    "core-speed-table": core_speed_table,
     "compiled-replay": compiled_replay,
     "compiled-system": compiled_system,
     "compiled-summary": compiled_summary,
