@@ -127,9 +127,11 @@ def test_python_exceptions_are_fmi2error_in_process_and_instances_are_freed(fmu_
 
 @pytest.mark.slow
 def test_fascdf_run_with_an_fmu_failing_at_initialisation_never_aborts(fmu_dir: Path, tmp_path: Path) -> None:
-    """50 `fascdf run`s in a row (two at a time); with pythonfmu's binary 3 of 31 aborted."""
+    """50 `fascdf run`s in a row (two at a time); with pythonfmu's binary 3 of 31 aborted. The
+    FMU fails its own check at initialisation (S = 0: Assumption 1), a value the master cannot
+    refuse from the declared ranges."""
     scenario = scenario_copy(fmu_dir, tmp_path)
-    command = [sys.executable, "-m", "fascdf", "run", str(scenario), "--set", "observer.alpha=0.5",
+    command = [sys.executable, "-m", "fascdf", "run", str(scenario), "--set", "observer.S[2]=0",
                "--stop-time", "0.01", "--quiet", "--no-figures"]
 
     def run(k: int) -> subprocess.CompletedProcess:
@@ -142,8 +144,8 @@ def test_fascdf_run_with_an_fmu_failing_at_initialisation_never_aborts(fmu_dir: 
     print(f"exit codes of {RUNS_IN_A_ROW} runs: {sorted(set(codes))}")
     assert codes == [1] * RUNS_IN_A_ROW, [(r.returncode, r.stderr[-500:]) for r in results if r.returncode != 1]
     for result in results:
-        assert "alpha must be a finite number >= 1" in result.stderr and "corrupted" not in result.stderr
-        metrics = json.loads((Path(result.args[-1]) / "metrics.json").read_text())
+        assert "Assumption 1 violated" in result.stderr and "corrupted" not in result.stderr
+        metrics = json.loads((Path(result.args[-1] + ".incomplete") / "metrics.json").read_text())
         assert metrics["run"]["completed"] is False
 
 
@@ -173,12 +175,12 @@ def test_sweep_worker_closes_cleanly_without_the_exit_guard(fmu_dir: Path, tmp_p
             with Client(address, timeout="30s") as client:
                 client.wait_for_workers(1, timeout=60)
             sweep = subprocess.run([sys.executable, "-m", "fascdf", "sweep", str(scenario_copy(fmu_dir, tmp_path)),
-                                    "--grid", "observer.alpha=0.5,2,3,0.6", "--stop-time", "0.01", "--scheduler",
+                                    "--grid", "observer.S[2]=0,1,2", "--stop-time", "0.01", "--scheduler",
                                     address, "--out", str(tmp_path / "sweep"), "--quiet"], capture_output=True,
                                    text=True, env=env, timeout=300, check=False)
             rows = (tmp_path / "sweep" / "runs.csv").read_text().splitlines()[1:]
-            assert sweep.returncode == 1 and len(rows) == 4, sweep.stderr  # two runs fail by design
-            assert sum(",error," in row for row in rows) == 2 and sum(",ok," in row for row in rows) == 2
+            assert sweep.returncode == 1 and len(rows) == 3, sweep.stderr  # S = 0 fails by design
+            assert sum(",error," in row for row in rows) == 1 and sum(",ok," in row for row in rows) == 2
             with Client(address, timeout="30s") as client:
                 guards = client.run(lambda: len(sys.modules["fascdf.tools.sweep.worker"]._EXIT_GUARD))
             assert list(guards.values()) == [0]
