@@ -20,10 +20,10 @@ from fascdf.fmi.model import (
     declared_choices,
     dependency_table,
     optional_number,
+    status_name,
 )
 from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
-from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
-from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
+from fascdf.fmi.status import FmiCallError, InstanceBase
 
 
 def read_fmi2_interface(path: Path, md: Any) -> FmuInterface:
@@ -75,7 +75,6 @@ class Fmi2Instance(InstanceBase):
     """One instantiated FMI 2 Co-Simulation FMU."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
-        from fmpy import extract
         from fmpy.fmi2 import (
             FMU2Slave,
             addLoggerProxy,
@@ -86,17 +85,7 @@ class Fmi2Instance(InstanceBase):
             free,
         )
 
-        self.interface = interface
-        self.name = name
-        self.messages: list[str] = []
-        self.freed = False
-        self.worst_status = 0
-        self.unzip_dir = Path(extract(str(interface.path), unzipdir=str(unpack_root / name)))
-        sink = trace_sink()
-        self._fmu = load_library(name, "fmi2", lambda: FMU2Slave(
-            guid=interface.guid, unzipDirectory=str(self.unzip_dir),
-            modelIdentifier=interface.model_identifier, instanceName=name,
-            fmiCallLogger=fmpy_logger(name, sink) if sink else None))
+        sink = self._load(interface, name, unpack_root, "fmi2", FMU2Slave)
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _logger_function()
         self._log_key = next(_LOG_KEYS)
@@ -113,14 +102,9 @@ class Fmi2Instance(InstanceBase):
             self.freed = True
             raise FmiCallError(name, "fmi2Instantiate", 3, self.messages) from None
         self._component = self._fmu.component
-        functions = self._fmu._functions
-        self._do_step = functions["fmi2DoStep"]
-        self._set_real = functions["fmi2SetReal"]
-        self._get_real = functions["fmi2GetReal"]
-        if sink is not None:
-            self._do_step = traced(name, "fmi2DoStep", self._do_step, sink)
-            self._set_real = traced(name, "fmi2SetReal", self._set_real, sink)
-            self._get_real = traced(name, "fmi2GetReal", self._get_real, sink)
+        self._do_step = self._hot_function("fmi2DoStep", sink)
+        self._set_real = self._hot_function("fmi2SetReal", sink)
+        self._get_real = self._hot_function("fmi2GetReal", sink)
 
     def call(self, function: str, *args: Any) -> None:
         """One of fmpy's FMU2Slave methods by name (setupExperiment, exitInitializationMode, ...)."""

@@ -35,10 +35,10 @@ from fascdf.fmi.model import (
     declared_choices,
     dependency_table,
     optional_number,
+    status_name,
 )
 from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
-from fascdf.fmi.status import FmiCallError, InstanceBase, load_library, status_name
-from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
+from fascdf.fmi.status import FmiCallError, InstanceBase
 
 #: FMI 3 type -> the master's type (the FMI 2 names it checks and converts values by).
 MASTER_TYPE = {
@@ -141,20 +141,9 @@ class Fmi3Instance(InstanceBase):
     """One instantiated FMI 3.0 Co-Simulation FMU, with Fmi2Instance's interface."""
 
     def __init__(self, interface: FmuInterface, name: str, unpack_root: Path) -> None:
-        from fmpy import extract
         from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
-        self.interface = interface
-        self.name = name
-        self.messages: list[str] = []
-        self.freed = False
-        self.worst_status = 0
-        self.unzip_dir = Path(extract(str(interface.path), unzipdir=str(unpack_root / name)))
-        sink = trace_sink()
-        self._fmu = load_library(name, "fmi3", lambda: FMU3Slave(
-            guid=interface.guid, unzipDirectory=str(self.unzip_dir),
-            modelIdentifier=interface.model_identifier, instanceName=name,
-            fmiCallLogger=fmpy_logger(name, sink) if sink else None))
+        sink = self._load(interface, name, unpack_root, "fmi3", FMU3Slave)
         messages = self.messages
 
         def log_message(env: Any, status: int, category: bytes, message: bytes) -> None:
@@ -170,18 +159,10 @@ class Fmi3Instance(InstanceBase):
             self.freed = True
             raise FmiCallError(name, "fmi3InstantiateCoSimulation", 3, self.messages) from None
         self._instance = self._fmu.component
-        functions = self._fmu._functions
-        self._do_step = functions["fmi3DoStep"]
-        self._raw_set = {t: functions[f"fmi3Set{t}"] for t in _CTYPE}
-        self._raw_get = {t: functions[f"fmi3Get{t}"] for t in _CTYPE}
-        self._set_float64 = functions["fmi3SetFloat64"]
-        self._get_float64 = functions["fmi3GetFloat64"]
-        if sink is not None:
-            self._do_step = traced(name, "fmi3DoStep", self._do_step, sink)
-            self._set_float64 = traced(name, "fmi3SetFloat64", self._set_float64, sink)
-            self._get_float64 = traced(name, "fmi3GetFloat64", self._get_float64, sink)
-            self._raw_set = {t: traced(name, f"fmi3Set{t}", f, sink) for t, f in self._raw_set.items()}
-            self._raw_get = {t: traced(name, f"fmi3Get{t}", f, sink) for t, f in self._raw_get.items()}
+        self._do_step = self._hot_function("fmi3DoStep", sink)
+        self._raw_set = {t: self._hot_function(f"fmi3Set{t}", sink) for t in _CTYPE}
+        self._raw_get = {t: self._hot_function(f"fmi3Get{t}", sink) for t in _CTYPE}
+        self._set_float64, self._get_float64 = self._raw_set["Float64"], self._raw_get["Float64"]
         self._event_handling = fmi3Boolean(False)
         self._terminate = fmi3Boolean(False)
         self._early_return = fmi3Boolean(False)

@@ -12,6 +12,14 @@ from xml.etree import ElementTree
 ANNOTATION_TOOL = "fascdf"
 
 
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+def status_name(status: int) -> str:
+    """The name of an FMI status code (FMI 2 and 3 number them alike)."""
+    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
+
+
 @dataclass(frozen=True)
 class Variable:
     name: str

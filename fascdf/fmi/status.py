@@ -14,14 +14,10 @@ from typing import Any
 
 from fmpy.fmi1 import FMICallException
 
-from fascdf.fmi.model import FmuInterface
+from fascdf.fmi.model import FmuInterface, status_name
+from fascdf.fmi.trace import fmpy_logger, trace_sink, traced
 
-STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 FATAL = 4
-
-
-def status_name(status: int) -> str:
-    return STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else str(status)
 
 
 class FmiCallError(Exception):
@@ -70,6 +66,30 @@ class InstanceBase:
         if status > 1:
             self.worst_status = max(self.worst_status, status)
             raise FmiCallError(self.name, function, status, self.messages)
+
+    def _load(self, interface: FmuInterface, name: str, unpack_root: Path, version: str,
+              fmu_class: Callable[..., Any]) -> Callable[[str], None] | None:
+        """What every instance starts with: its unpacked FMU and fmpy's object for it (the FMU's
+        library loaded, fmpy's call logger on when the trace is). Returns the trace sink."""
+        from fmpy import extract
+
+        self.interface = interface
+        self.name = name
+        self.messages = []
+        self.freed = False
+        self.worst_status = 0
+        self.unzip_dir = Path(extract(str(interface.path), unzipdir=str(unpack_root / name)))
+        sink = trace_sink()
+        self._fmu = load_library(name, version, lambda: fmu_class(
+            guid=interface.guid, unzipDirectory=str(self.unzip_dir),
+            modelIdentifier=interface.model_identifier, instanceName=name,
+            fmiCallLogger=fmpy_logger(name, sink) if sink else None))
+        return sink
+
+    def _hot_function(self, function: str, sink: Callable[[str], None] | None) -> Any:
+        """A raw ctypes FMI function of the instance's library, traced when the trace is on."""
+        raw = self._fmu._functions[function]
+        return raw if sink is None else traced(self.name, function, raw, sink)
 
     def fmpy_call(self, function: str, call: Any, *args: Any) -> Any:
         """Run one of fmpy's wrapped FMI calls; its failure goes through `check`."""

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from fascdf.fmi.status import status_name
+from fascdf.fmi.model import status_name
 
 ENVIRONMENT_VARIABLE = "FASCDF_FMI_TRACE"
 _SINKS: dict[str, Any] = {}
