@@ -27,8 +27,11 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def atomic_writer(path: Path, mode: str = "wb") -> Iterator[IO]:
-    """Open a temporary file beside `path` for writing; on success it replaces `path`."""
+def atomic_writer(path: Path, mode: str = "wb", private: bool = False) -> Iterator[IO]:
+    """Open a temporary file beside `path` for writing; on success it replaces `path`.
+
+    private: readable by its owner only (0600) from the first byte on, for secrets such as
+    private keys; otherwise the permissions a plain open() would give."""
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_writer writes only ('w' or 'wb'), not {mode!r}")
     path = Path(path)
@@ -37,16 +40,17 @@ def atomic_writer(path: Path, mode: str = "wb") -> Iterator[IO]:
     try:
         with os.fdopen(fd, mode) as handle:
             yield handle
-        os.chmod(temporary, 0o666 & ~_umask())
+        if not private:  # mkstemp made it 0600
+            os.chmod(temporary, 0o666 & ~_umask())
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
 
 
-def atomic_write(path: Path, data: bytes | str) -> Path:
+def atomic_write(path: Path, data: bytes | str, private: bool = False) -> Path:
     """Write `data` (bytes, or text as UTF-8) to `path` atomically and return the path."""
-    with atomic_writer(path, "wb") as handle:
+    with atomic_writer(path, "wb", private) as handle:
         handle.write(data.encode() if isinstance(data, str) else data)
     return Path(path)
 

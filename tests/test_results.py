@@ -309,3 +309,17 @@ def test_compare_refuses_incomplete_runs_and_warns_on_other_grids(paper: Path, t
 def test_compare_of_a_folder_without_results_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["compare", str(tmp_path), str(tmp_path)]) == 2
     assert "no metrics.json here" in capsys.readouterr().err
+
+
+def test_an_index_without_a_finite_value_is_a_warning_in_metrics(paper: Path, tmp_path: Path) -> None:
+    """An index that has no finite value on this run's data is written as null and said so
+    (never dropped in silence)."""
+    ratio = 'ratio = "max(controller.beta) / min(controller.beta - controller.beta)"'
+    text = paper.read_text().replace("[indexes]\n", f"[indexes]\n{ratio}\n", 1)
+    assert "ratio =" in text
+    paper.write_text(text)
+    out = tmp_path / "with_ratio"
+    assert main(["run", str(paper), "--out", str(out), "--stop-time", "0.01", "--quiet", "--no-figures"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["ratio"] is None
+    assert any(w.startswith("index ratio = ") and "is inf; written as null" in w for w in metrics["run"]["warnings"])

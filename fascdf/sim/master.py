@@ -159,10 +159,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     finally:
         stop_request.restore()
         for instance in instances.values():
-            try:
-                instance.free()
-            except Exception:
-                pass
+            instance.free()   # never raises for the FMU's sake: a refused terminate is logged as a message
         shutil.rmtree(unpack_root, ignore_errors=True)
     if progress is not None:
         progress(state.steps_done, system.steps)

@@ -39,7 +39,8 @@ def expectation_values(system: System, result: RunResult) -> dict[str, float | N
 
 
 def evaluate_on_run(expressions: dict[str, str], system: System, result: RunResult) -> dict[str, float | None]:
-    """Each index expression over the run's samples t_i, i = 1..N; None where it has no finite value."""
+    """Each index expression over the run's samples t_i, i = 1..N; None where it has no finite
+    value, and then a warning in the run's warnings (metrics.json)."""
     samples = {name: values[1:] for name, values in result.signals.items()}
     dt = system.step * system.scenario.record_interval
     out: dict[str, float | None] = {}
@@ -50,9 +51,13 @@ def evaluate_on_run(expressions: dict[str, str], system: System, result: RunResu
         try:
             with np.errstate(all="ignore"):
                 value = evaluate(expression, samples, dt)
-        except IndexExpressionError:
+        except IndexExpressionError as error:   # checked before the run; what is left is the data's
+            result.warnings.append(f"index {key} = {expression!r} could not be computed ({error}); written as null")
             value = None
-        out[key] = value if value is not None and np.isfinite(value) else None  # JSON has no inf/NaN
+        if value is not None and not np.isfinite(value):   # JSON has no inf/NaN
+            result.warnings.append(f"index {key} = {expression!r} is {value}; written as null")
+            value = None
+        out[key] = value
     return out
 
 

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
-import os
 import socket
-import tempfile
 from pathlib import Path
 
 from fascdf.errors import UserError
@@ -64,19 +62,6 @@ def _certificate(common_name: str, uri: str, server: bool, days: int) -> tuple[b
     return certificate.public_bytes(serialization.Encoding.PEM), key_pem
 
 
-def _write_private(path: Path, data: bytes) -> None:
-    """Write a private key atomically, readable by its owner only from the first byte on
-    (mkstemp creates the temporary file with mode 0600; atomic_write would widen it)."""
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def make_certificates(folder: Path, days: int = VALID_DAYS) -> list[Path]:
     """Write the server and client certificates and keys into folder; the paths written."""
     try:
@@ -93,7 +78,7 @@ def make_certificates(folder: Path, days: int = VALID_DAYS) -> list[Path]:
             ("fascdf rig emulator", SERVER_URI, True, SERVER_CERT, SERVER_KEY),
             ("fascdf rig interface", CLIENT_URI, False, CLIENT_CERT, CLIENT_KEY)):
         cert_pem, key_pem = _certificate(common_name, uri, server, days)
-        _write_private(folder / key_name, key_pem)
+        atomic_write(folder / key_name, key_pem, private=True)
         atomic_write(folder / cert_name, cert_pem)
         written += [folder / cert_name, folder / key_name]
     return written
