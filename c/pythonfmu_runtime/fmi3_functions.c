@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "fmi3_instance.h"
+#include "fmi3_unsupported.h"
 
 const char *const slave_real_getter = "get_float64";
 const char *const slave_real_setter = "set_float64";
@@ -112,28 +113,6 @@ fail:
     return NULL;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
-    (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
-    (void)instanceName;
-    return NULL;
-}
-
-fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
-                                               fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                               fmi3InstanceEnvironment instanceEnvironment,
-                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
-                                               fmi3LockPreemptionCallback lockPreemption,
-                                               fmi3UnlockPreemptionCallback unlockPreemption) {
-    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
-    return NULL;
-}
-
 void fmi3FreeInstance(fmi3Instance c) {
     if (c) free_instance((Instance *)c);
 }
@@ -228,83 +207,49 @@ fmi3Status fmi3Reset(fmi3Instance c) {
     return fmi3_finish(instance, slave_recreate(&instance->slave, "fmi3Reset"), INSTANTIATED);
 }
 
-/* ---- what pythonfmu3 slaves do not provide ------------------------------------------------ */
+/* ---- what pythonfmu3 slaves do not provide (the list shared with the compiled blocks:
+   c/fmu/fmi3_unsupported.h) ------------------------------------------------------------- */
 
-static fmi3Status unsupported(fmi3Instance c, const char *function, const char *why) {
+static fmi3Status fmi3_unsupported_call(fmi3Instance c, const char *function, const char *why) {
     INSTANCE(function, ANY_STATE)
     slave_log(&instance->slave, SLAVE_ERROR, "%s is not supported: %s", function, why);
     return fmi3Error;
 }
 
+static fmi3Instance fmi3_refuse_instantiation(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage,
+                                              const char *function) {
+    (void)function;
+    if (logMessage) logMessage(environment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
+    return NULL;
+}
+
 #define CO_SIMULATION_ONLY "this FMU is Co-Simulation only"
 #define NO_EVENT_MODE "it has no event mode and no clocks"
-#define UNSUPPORTED(name, why, params, ...)            \
-    fmi3Status name params {                           \
-        (void)0, __VA_ARGS__;                          \
-        return unsupported(c, #name, why);             \
-    }
+#define FMI3_WHY_EVENT_MODE NO_EVENT_MODE
+#define FMI3_WHY_STEP_MODE NO_EVENT_MODE
+#define FMI3_WHY_CLOCKS NO_EVENT_MODE
+#define FMI3_WHY_CONFIGURATION "it has no structural parameters"
+#define FMI3_WHY_MODEL_EXCHANGE CO_SIMULATION_ONLY
+#define FMI3_WHY_PARTITION CO_SIMULATION_ONLY
+#define FMI3_WHY_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder is 0"
+#define FMI3_WHY_DIRECTIONAL "providesDirectionalDerivatives is false"
+#define FMI3_WHY_ADJOINT "providesAdjointDerivatives is false"
 
-UNSUPPORTED(fmi3EnterEventMode, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EnterStepMode, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EnterConfigurationMode, "it has no structural parameters", (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3ExitConfigurationMode, "it has no structural parameters", (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EvaluateDiscreteStates, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3UpdateDiscreteStates, NO_EVENT_MODE,
-            (fmi3Instance c, fmi3Boolean *a, fmi3Boolean *b, fmi3Boolean *d, fmi3Boolean *e, fmi3Boolean *f,
-             fmi3Float64 *g), (void)a, (void)b, (void)d, (void)e, (void)f, (void)g)
-UNSUPPORTED(fmi3EnterContinuousTimeMode, CO_SIMULATION_ONLY, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3CompletedIntegratorStep, CO_SIMULATION_ONLY,
-            (fmi3Instance c, fmi3Boolean a, fmi3Boolean *b, fmi3Boolean *d), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetTime, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a), (void)a)
-UNSUPPORTED(fmi3SetContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, const fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetContinuousStateDerivatives, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetEventIndicators, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b), (void)a,
-            (void)b)
-UNSUPPORTED(fmi3GetContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b), (void)a,
-            (void)b)
-UNSUPPORTED(fmi3GetNominalsOfContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetNumberOfEventIndicators, CO_SIMULATION_ONLY, (fmi3Instance c, size_t *a), (void)a)
-UNSUPPORTED(fmi3GetNumberOfContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, size_t *a), (void)a)
-UNSUPPORTED(fmi3ActivateModelPartition, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3ValueReference a, fmi3Float64 b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetOutputDerivatives, "maxOutputDerivativeOrder is 0",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3Int32 d[], fmi3Float64 e[], size_t f),
-            (void)a, (void)b, (void)d, (void)e, (void)f)
-UNSUPPORTED(fmi3GetDirectionalDerivative, "providesDirectionalDerivatives is false",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3ValueReference d[], size_t e,
-             const fmi3Float64 f[], size_t g, fmi3Float64 h[], size_t i),
-            (void)a, (void)b, (void)d, (void)e, (void)f, (void)g, (void)h, (void)i)
-UNSUPPORTED(fmi3GetAdjointDerivative, "providesAdjointDerivatives is false",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3ValueReference d[], size_t e,
-             const fmi3Float64 f[], size_t g, fmi3Float64 h[], size_t i),
-            (void)a, (void)b, (void)d, (void)e, (void)f, (void)g, (void)h, (void)i)
-UNSUPPORTED(fmi3GetNumberOfVariableDependencies, "the model description lists the dependencies",
-            (fmi3Instance c, fmi3ValueReference a, size_t *b), (void)a, (void)b)
-UNSUPPORTED(fmi3GetVariableDependencies, "the model description lists the dependencies",
-            (fmi3Instance c, fmi3ValueReference a, size_t b[], fmi3ValueReference d[], size_t e[],
-             fmi3DependencyKind f[], size_t g), (void)a, (void)b, (void)d, (void)e, (void)f, (void)g)
-UNSUPPORTED(fmi3GetIntervalDecimal, NO_EVENT_MODE,
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3Float64 d[], fmi3IntervalQualifier e[]),
-            (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3GetIntervalFraction, NO_EVENT_MODE,
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3UInt64 d[], fmi3UInt64 e[],
-             fmi3IntervalQualifier f[]), (void)a, (void)b, (void)d, (void)e, (void)f)
-UNSUPPORTED(fmi3GetShiftDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3GetShiftFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            fmi3UInt64 d[], fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3SetIntervalDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetIntervalFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3UInt64 d[], const fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3SetShiftDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetShiftFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3UInt64 d[], const fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3GetClock, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3Clock d[]),
-            (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetClock, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Clock d[]), (void)a, (void)b, (void)d)
+FMI3_DEFINE_REFUSED_INSTANTIATIONS
+FMI3_UNSUPPORTED_FUNCTIONS(FMI3_DEFINE_UNSUPPORTED)
+
+FMI3_DEFINE_UNSUPPORTED(fmi3GetNumberOfVariableDependencies, "the model description lists the dependencies",
+                        (fmi3Instance instance, fmi3ValueReference dependent, size_t *nDependencies),
+                        (void)dependent, (void)nDependencies)
+FMI3_DEFINE_UNSUPPORTED(fmi3GetVariableDependencies, "the model description lists the dependencies",
+                        (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
+                         fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
+                         fmi3DependencyKind dependencyKinds[], size_t nDependencies),
+                        (void)dependent, (void)elementIndicesOfDependent, (void)independents,
+                        (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies)
+FMI3_DEFINE_UNSUPPORTED(fmi3GetClock, NO_EVENT_MODE,
+                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]),
+                        (void)vr, (void)nvr, (void)values)
+FMI3_DEFINE_UNSUPPORTED(fmi3SetClock, NO_EVENT_MODE,
+                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]),
+                        (void)vr, (void)nvr, (void)values)

@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "fmi3_instance.h"
+#include "fmi3_unsupported.h"
 
 typedef enum { FLOAT64, INT32, INT64, UINT64, BOOLEAN, STRING } Kind;
 
@@ -195,42 +196,17 @@ ACCESSORS(UInt64, UINT64)
 ACCESSORS(Boolean, BOOLEAN)
 ACCESSORS(String, STRING)
 
-/* Types no pythonfmu3 slave has. */
-static fmi3Status no_such_type(fmi3Instance c, const char *function) {
+/* Types no pythonfmu3 slave has (the stubs of c/fmu/fmi3_unsupported.h): an error, whatever
+   was asked. */
+static fmi3Status fmi3_refuse_type(fmi3Instance c, const char *function, const fmi3ValueReference vr[], size_t nvr,
+                                   const char *type, int setting) {
+    (void)vr, (void)nvr, (void)type, (void)setting;
     INSTANCE(function, ANY_STATE)
     slave_log(&instance->slave, SLAVE_ERROR, "%s: pythonfmu3 slaves have no variables of this type", function);
     return fmi3Error;
 }
 
-#define NO_SUCH_TYPE(Type)                                                                                         \
-    fmi3Status fmi3Get##Type(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3##Type values[],       \
-                             size_t nValues) {                                                                     \
-        (void)vr, (void)nvr, (void)values, (void)nValues;                                                          \
-        return no_such_type(c, "fmi3Get" #Type);                                                                   \
-    }                                                                                                              \
-    fmi3Status fmi3Set##Type(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3##Type values[], \
-                             size_t nValues) {                                                                     \
-        (void)vr, (void)nvr, (void)values, (void)nValues;                                                          \
-        return no_such_type(c, "fmi3Set" #Type);                                                                   \
-    }
-NO_SUCH_TYPE(Float32)
-NO_SUCH_TYPE(Int8)
-NO_SUCH_TYPE(UInt8)
-NO_SUCH_TYPE(Int16)
-NO_SUCH_TYPE(UInt16)
-NO_SUCH_TYPE(UInt32)
-
-fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
-                         fmi3Binary values[], size_t nValues) {
-    (void)vr, (void)nvr, (void)valueSizes, (void)values, (void)nValues;
-    return no_such_type(c, "fmi3GetBinary");
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const size_t valueSizes[],
-                         const fmi3Binary values[], size_t nValues) {
-    (void)vr, (void)nvr, (void)valueSizes, (void)values, (void)nValues;
-    return no_such_type(c, "fmi3SetBinary");
-}
+FMI3_DEFINE_TYPES_NEITHER_HAS
 
 /* ---- FMU states: the slave's _get_fmu_state() object, held as the fmi3FMUState ------------ */
 
