@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_unsupported.h"
 #include "fmu_layer.h"
 #include "fmu_text.h"
 #include "fmu_token.h" /* FMU_TOKEN: the GUID, generated at build time from the sources */
@@ -417,83 +418,28 @@ fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, 
 /* Unsupported capabilities (all false in modelDescription.xml)                         */
 /* ------------------------------------------------------------------------------------ */
 
-static fmi2Status not_supported(fmi2Component component, const char *function, const char *capability)
+static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, const char *capability)
 {
-    fmu_instance *c = (fmu_instance *)component;
-    return c == NULL ? fmi2Error : (fmi2Status)fmu_not_supported(c, function, capability);
+    fmu_instance *instance = (fmu_instance *)c;
+    return instance == NULL ? fmi2Error : (fmi2Status)fmu_not_supported(instance, function, capability);
 }
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    (void)FMUstate;
-    return not_supported(c, "fmi2GetFMUstate", "canGetAndSetFMUstate=\"false\"");
-}
+#define NO_FMU_STATE "canGetAndSetFMUstate=\"false\""
+#define NO_SERIALIZATION "canSerializeFMUstate=\"false\""
+#define FMI2_WHY_DIRECTIONAL "providesDirectionalDerivative=\"false\""
+#define FMI2_WHY_INPUT_DERIVATIVES "canInterpolateInputs=\"false\""
+#define FMI2_WHY_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder=\"0\""
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
-{
-    (void)FMUstate;
-    return not_supported(c, "fmi2SetFMUstate", "canGetAndSetFMUstate=\"false\"");
-}
+FMI2_UNSUPPORTED_FUNCTIONS(FMI2_DEFINE_UNSUPPORTED)
 
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    (void)FMUstate;
-    return not_supported(c, "fmi2FreeFMUstate", "canGetAndSetFMUstate=\"false\"");
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
-{
-    (void)FMUstate;
-    (void)size;
-    return not_supported(c, "fmi2SerializedFMUstateSize", "canSerializeFMUstate=\"false\"");
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
-{
-    (void)FMUstate;
-    (void)serializedState;
-    (void)size;
-    return not_supported(c, "fmi2SerializeFMUstate", "canSerializeFMUstate=\"false\"");
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate)
-{
-    (void)serializedState;
-    (void)size;
-    (void)FMUstate;
-    return not_supported(c, "fmi2DeSerializeFMUstate", "canSerializeFMUstate=\"false\"");
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
-                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[])
-{
-    (void)vUnknown_ref;
-    (void)nUnknown;
-    (void)vKnown_ref;
-    (void)nKnown;
-    (void)dvKnown;
-    (void)dvUnknown;
-    return not_supported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative=\"false\"");
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return not_supported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs=\"false\"");
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[])
-{
-    (void)vr;
-    (void)nvr;
-    (void)order;
-    (void)value;
-    return not_supported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder=\"0\"");
-}
+FMI2_DEFINE_UNSUPPORTED(fmi2GetFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate *FMUstate), (void)FMUstate)
+FMI2_DEFINE_UNSUPPORTED(fmi2SetFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate FMUstate), (void)FMUstate)
+FMI2_DEFINE_UNSUPPORTED(fmi2FreeFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate *FMUstate), (void)FMUstate)
+FMI2_DEFINE_UNSUPPORTED(fmi2SerializedFMUstateSize, NO_SERIALIZATION,
+                        (fmi2Component c, fmi2FMUstate FMUstate, size_t *size), (void)FMUstate, (void)size)
+FMI2_DEFINE_UNSUPPORTED(fmi2SerializeFMUstate, NO_SERIALIZATION,
+                        (fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size),
+                        (void)FMUstate, (void)serializedState, (void)size)
+FMI2_DEFINE_UNSUPPORTED(fmi2DeSerializeFMUstate, NO_SERIALIZATION,
+                        (fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate),
+                        (void)serializedState, (void)size, (void)FMUstate)

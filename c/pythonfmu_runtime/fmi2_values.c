@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "fmi2_instance.h"
+#include "fmi2_unsupported.h"
 
 /* getter(vrs) as a tuple of nvr items (new reference), or NULL after logging. GIL held. */
 static PyObject *get_tuple(Instance *instance, const char *function, const char *getter, const fmi2ValueReference vr[],
@@ -323,30 +324,18 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 
 /* ---- not provided by pythonfmu slaves ------------------------------------------------------ */
 
-static fmi2Status unsupported(fmi2Component c, const char *function, const char *why) {
+/* The list shared with the compiled blocks: c/fmu/fmi2_unsupported.h. */
+static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, const char *why) {
     INSTANCE(function, ANY_STATE)
     slave_log(&instance->slave, SLAVE_ERROR, "%s is not supported: %s", function, why);
     return fmi2Error;
 }
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
-                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
-    return unsupported(c, "fmi2GetDirectionalDerivative", "providesDirectionalDerivative is false");
-}
+#define FMI2_WHY_DIRECTIONAL "providesDirectionalDerivative is false"
+#define FMI2_WHY_INPUT_DERIVATIVES "canInterpolateInputs is false"
+#define FMI2_WHY_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder is 0"
 
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    return unsupported(c, "fmi2SetRealInputDerivatives", "canInterpolateInputs is false");
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr, (void)nvr, (void)order, (void)value;
-    return unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder is 0");
-}
+FMI2_UNSUPPORTED_FUNCTIONS(FMI2_DEFINE_UNSUPPORTED)
 
 /* fmi2DoStep never returns fmi2Pending, so only the last successful time can be asked. */
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {

@@ -53,8 +53,8 @@ FMI_VERSIONS = (2, 3)
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 #: The FMI layer: shared by both versions, and each version's own files.
 LAYER_FILES = ("fmu_instance.c", "fmu_layer.h", "fmu_model.h", "fmu_table.h", "fmu_text.c", "fmu_text.h")
-VERSION_LAYER_FILES = {2: ("fmi2_cs.c",), 3: ("fmi3_cs.c", "fmi3_layer.h", "fmi3_unsupported.c",
-                                                  "fmi3_unsupported.h")}
+VERSION_LAYER_FILES = {2: ("fmi2_cs.c", "fmi2_unsupported.h"),
+                       3: ("fmi3_cs.c", "fmi3_layer.h", "fmi3_unsupported.c", "fmi3_unsupported.h")}
 
 #: Flags of the FMU's shared library. Beyond the required set: -ffp-contract=off keeps
 #: the compiler from fusing a*b+c into an FMA (which would change rounding relative to

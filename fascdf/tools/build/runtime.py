@@ -27,9 +27,9 @@ from fascdf.tools.build.compiled import find_compiler
 
 RUNTIME_SOURCE_DIR = PROJECT_ROOT / "c" / "pythonfmu_runtime"
 HEADERS = {2: PROJECT_ROOT / "c" / "include" / "fmi2", 3: PROJECT_ROOT / "c" / "include" / "fmi3"}
-#: The list of unsupported functions shared with the compiled blocks' FMI layer (c/fmu).
+#: The lists of unsupported functions shared with the compiled blocks' FMI layer (c/fmu).
 SHARED_HEADER_DIR = PROJECT_ROOT / "c" / "fmu"
-SHARED_HEADERS = {2: (), 3: ("fmi3_unsupported.h",)}
+SHARED_HEADERS = {2: ("fmi2_unsupported.h",), 3: ("fmi3_unsupported.h",)}
 #: Sources of each FMI version's library (python_api.c and slave.c are shared).
 SOURCES = {2: ("python_api.c", "slave.c", "fast_path.c", "fmi2_functions.c", "fmi2_values.c"),
            3: ("python_api.c", "slave.c", "fast_path.c", "fmi3_functions.c", "fmi3_values.c")}
@@ -143,7 +143,7 @@ def runtime_binary(fmi_version: int = 2) -> bytes:
             (staging / "recorded_config.c").write_text(config, encoding="utf-8")
             library = staging / "runtime.so"
             _compile([*compiler, *FLAGS, f"-I{RUNTIME_SOURCE_DIR}", f"-I{HEADERS[fmi_version]}",
-                      *([f"-I{SHARED_HEADER_DIR}"] if SHARED_HEADERS[fmi_version] else []),
+                      f"-I{SHARED_HEADER_DIR}",
                       *(str(s) for s in sources), "recorded_config.c", "-o", str(library), *LIBS],
                      cwd=staging, what=f"compiling the FMI {fmi_version} runtime (c/pythonfmu_runtime)")
             _COMPILED[key] = library.read_bytes()

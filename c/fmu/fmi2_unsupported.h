@@ -1,0 +1,41 @@
+/*
+ * fmi2_unsupported.h - the FMI 2 functions that neither the compiled blocks (fmi2_cs.c) nor
+ * fascdf's runtime for pythonfmu slaves (c/pythonfmu_runtime/fmi2_values.c) offer, listed
+ * once for both (the FMI 3 list is fmi3_unsupported.h).
+ *
+ * A file that includes it defines the reasons in its own words (FMI2_WHY_DIRECTIONAL,
+ * FMI2_WHY_INPUT_DERIVATIVES, FMI2_WHY_OUTPUT_DERIVATIVES: string literals) and
+ *   static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, const char *why)
+ * (the refusal of a call; c may be NULL), then expands
+ * FMI2_UNSUPPORTED_FUNCTIONS(FMI2_DEFINE_UNSUPPORTED).
+ */
+#ifndef FASCDF_FMI2_UNSUPPORTED_H
+#define FASCDF_FMI2_UNSUPPORTED_H
+
+#include <stddef.h>
+
+#include "fmi2Functions.h"
+
+/* name, reason, parameters (the standard's names), then a (void) cast of every parameter but
+   the component `c` (C99 has no unnamed parameters, and -Wextra -Werror refuses unused ones). */
+#define FMI2_DEFINE_UNSUPPORTED(name, why, parameters, ...)                                  \
+    fmi2Status name parameters                                                              \
+    {                                                                                       \
+        (void)0, __VA_ARGS__;                                                               \
+        return fmi2_unsupported_call(c, #name, why);                                        \
+    }
+
+#define FMI2_UNSUPPORTED_FUNCTIONS(X)                                                                            \
+    X(fmi2GetDirectionalDerivative, FMI2_WHY_DIRECTIONAL,                                                        \
+      (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,                                \
+       const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]),    \
+      (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown)        \
+    X(fmi2SetRealInputDerivatives, FMI2_WHY_INPUT_DERIVATIVES,                                                   \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],                    \
+       const fmi2Real value[]),                                                                                  \
+      (void)vr, (void)nvr, (void)order, (void)value)                                                             \
+    X(fmi2GetRealOutputDerivatives, FMI2_WHY_OUTPUT_DERIVATIVES,                                                 \
+      (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], fmi2Real value[]), \
+      (void)vr, (void)nvr, (void)order, (void)value)
+
+#endif
