@@ -68,21 +68,9 @@ const char *fmi2GetTypesPlatform(void)
     return fmi2TypesPlatform;
 }
 
-const char *fmi2GetVersion(void)
-{
-    return fmi2Version;
-}
-
-fmi2Status fmi2SetDebugLogging(fmi2Component component, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !fmu_allowed(c, "fmi2SetDebugLogging", FMU_ANY_STATE)) {
-        return fmi2Error;
-    }
-    return (fmi2Status)fmu_set_debug_logging(c, "fmi2SetDebugLogging", loggingOn != fmi2False, nCategories,
-                                             categories);
-}
+/* fmi2GetVersion, fmi2SetDebugLogging, fmi2FreeInstance, fmi2ExitInitializationMode,
+   fmi2Terminate, fmi2Reset */
+FMU_DEFINE_COMMON_CALLS(fmi2, fmi2Component)
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
@@ -118,11 +106,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return c;
 }
 
-void fmi2FreeInstance(fmi2Component component)
-{
-    fmu_free((fmu_instance *)component);
-}
-
 fmi2Status fmi2SetupExperiment(fmi2Component component, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
@@ -156,25 +139,6 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component component)
     return (fmi2Status)fmu_enter_initialization(c, "fmi2EnterInitializationMode", c->start_time);
 }
 
-fmi2Status fmi2ExitInitializationMode(fmi2Component component)
-{
-    fmu_instance *c = (fmu_instance *)component;
-    return c == NULL ? fmi2Error : (fmi2Status)fmu_exit_initialization(c, "fmi2ExitInitializationMode");
-}
-
-fmi2Status fmi2Terminate(fmi2Component component)
-{
-    fmu_instance *c = (fmu_instance *)component;
-    return c == NULL ? fmi2Error : (fmi2Status)fmu_terminate(c, "fmi2Terminate");
-}
-
-fmi2Status fmi2Reset(fmi2Component component)
-{
-    fmu_instance *c = (fmu_instance *)component;
-    /* back to Instantiated with the start values; the start time of fmi2SetupExperiment too */
-    return c == NULL ? fmi2Error : (fmi2Status)fmu_reset(c, "fmi2Reset");
-}
-
 /* ------------------------------------------------------------------------------------ */
 /* Getting and setting values                                                           */
 /* ------------------------------------------------------------------------------------ */
@@ -184,11 +148,7 @@ static int check_access(fmu_instance *c, const char *function, const fmi2ValueRe
                         const void *values, fmu_type type, int setting)
 {
     size_t k;
-    if (!fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
-        return 0;
-    }
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        (void)fmu_fail(c, "%s: NULL value reference or value array", function);
+    if (!fmu_check_request(c, function, nvr, vr, values, setting)) {
         return 0;
     }
     for (k = 0; k < nvr; ++k) {
@@ -203,113 +163,92 @@ static int check_access(fmu_instance *c, const char *function, const fmi2ValueRe
     return 1;
 }
 
-fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+/* fmi2GetReal/Integer/Boolean/String: `value` is the fmi2 array of that type. */
+static fmi2Status get_values(fmi2Component component, const char *function, const fmi2ValueReference vr[],
+                             size_t nvr, void *value, fmu_type type)
 {
     fmu_instance *c = (fmu_instance *)component;
     size_t k;
-    if (c == NULL || !check_access(c, "fmi2GetReal", vr, nvr, value, FMU_REAL, 0)) {
+    if (c == NULL || !check_access(c, function, vr, nvr, value, type, 0)) {
         return fmi2Error;
     }
     for (k = 0; k < nvr; ++k) {
-        value[k] = c->real[vr[k]];
+        switch (type) {
+        case FMU_REAL: ((fmi2Real *)value)[k] = c->real[vr[k]]; break;
+        case FMU_INTEGER: ((fmi2Integer *)value)[k] = c->integer[vr[k]]; break;
+        case FMU_STRING: ((fmi2String *)value)[k] = c->string[vr[k]]; break; /* valid until set again */
+        case FMU_BOOLEAN: break; /* there are no Boolean variables: check_access passed only nvr = 0 */
+        }
     }
     return fmi2OK;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
+/* fmi2SetReal/Integer/Boolean/String: `value` is the fmi2 array of that type. */
+static fmi2Status set_values(fmi2Component component, const char *function, const fmi2ValueReference vr[],
+                             size_t nvr, const void *value, fmu_type type)
 {
     fmu_instance *c = (fmu_instance *)component;
     size_t k;
-    if (c == NULL || !check_access(c, "fmi2GetInteger", vr, nvr, value, FMU_INTEGER, 0)) {
+    if (c == NULL || !check_access(c, function, vr, nvr, value, type, 1)) {
         return fmi2Error;
+    }
+    if (type == FMU_BOOLEAN) { /* there are no Boolean variables: nothing was set */
+        return fmi2OK;
     }
     for (k = 0; k < nvr; ++k) {
-        value[k] = c->integer[vr[k]];
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    /* There are no Boolean variables: only an empty request succeeds. */
-    if (c == NULL || !check_access(c, "fmi2GetBoolean", vr, nvr, value, FMU_BOOLEAN, 0)) {
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi2GetString", vr, nvr, value, FMU_STRING, 0)) {
-        return fmi2Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        value[k] = c->string[vr[k]]; /* valid until the variable is set again */
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi2SetReal", vr, nvr, value, FMU_REAL, 1)) {
-        return fmi2Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        c->real[vr[k]] = value[k];
-    }
-    fmu_values_changed(c);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi2SetInteger", vr, nvr, value, FMU_INTEGER, 1)) {
-        return fmi2Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        c->integer[vr[k]] = value[k];
-    }
-    fmu_values_changed(c);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_access(c, "fmi2SetBoolean", vr, nvr, value, FMU_BOOLEAN, 1)) {
-        return fmi2Error;
-    }
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    fmu_instance *c = (fmu_instance *)component;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi2SetString", vr, nvr, value, FMU_STRING, 1)) {
-        return fmi2Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        if (fmu_store_string(c, "fmi2SetString", (int)vr[k], value[k]) != FMU_OK) {
-            return fmi2Error;
+        switch (type) {
+        case FMU_REAL: c->real[vr[k]] = ((const fmi2Real *)value)[k]; break;
+        case FMU_INTEGER: c->integer[vr[k]] = ((const fmi2Integer *)value)[k]; break;
+        case FMU_STRING:
+            if (fmu_store_string(c, function, (int)vr[k], ((const fmi2String *)value)[k]) != FMU_OK) {
+                return fmi2Error;
+            }
+            break;
+        case FMU_BOOLEAN: break;
         }
     }
     fmu_values_changed(c);
     return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    return get_values(c, "fmi2GetReal", vr, nvr, value, FMU_REAL);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{
+    return get_values(c, "fmi2GetInteger", vr, nvr, value, FMU_INTEGER);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{
+    return get_values(c, "fmi2GetBoolean", vr, nvr, value, FMU_BOOLEAN);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{
+    return get_values(c, "fmi2GetString", vr, nvr, value, FMU_STRING);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    return set_values(c, "fmi2SetReal", vr, nvr, value, FMU_REAL);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+{
+    return set_values(c, "fmi2SetInteger", vr, nvr, value, FMU_INTEGER);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{
+    return set_values(c, "fmi2SetBoolean", vr, nvr, value, FMU_BOOLEAN);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+{
+    return set_values(c, "fmi2SetString", vr, nvr, value, FMU_STRING);
 }
 
 /* ------------------------------------------------------------------------------------ */
@@ -319,12 +258,9 @@ fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[],
 fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
-    fmu_instance *c = (fmu_instance *)component;
     (void)noSetFMUStatePriorToCurrentPoint; /* no FMU state is kept */
-    if (c == NULL) {
-        return fmi2Error;
-    }
-    return (fmi2Status)fmu_do_step(c, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
+    return (fmi2Status)fmu_do_step((fmu_instance *)component, "fmi2DoStep", currentCommunicationPoint,
+                                   communicationStepSize);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component component)
@@ -348,70 +284,54 @@ static fmi2Status status_not_available(fmu_instance *c, const char *function, fm
     return fmi2Discard;
 }
 
-static int check_status_call(fmu_instance *c, const char *function, const void *value)
+#define NO_KIND (-1)
+
+/* A status query: its checks, then the value of `s` if it is the kind `answered` (the one
+   kind the query's type can report here, or NO_KIND), else not available. */
+static fmi2Status get_status(fmi2Component component, const char *function, fmi2StatusKind s, void *value,
+                             int answered)
 {
-    if (!fmu_allowed(c, function, MASK_GET_STATUS)) {
-        return 0;
+    fmu_instance *c = (fmu_instance *)component;
+    if (c == NULL || !fmu_allowed(c, function, MASK_GET_STATUS)) {
+        return fmi2Error;
     }
     if (value == NULL) {
-        (void)fmu_fail(c, "%s: NULL value pointer", function);
-        return 0;
+        return (fmi2Status)fmu_fail(c, "%s: NULL value pointer", function);
     }
-    return 1;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component component, const fmi2StatusKind s, fmi2Status *value)
-{
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_status_call(c, "fmi2GetStatus", value)) {
-        return fmi2Error;
-    }
-    return status_not_available(c, "fmi2GetStatus", s);
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value)
-{
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_status_call(c, "fmi2GetRealStatus", value)) {
-        return fmi2Error;
+    if ((int)s != answered) {
+        return status_not_available(c, function, s);
     }
     if (s == fmi2LastSuccessfulTime) {
-        *value = c->last_successful_time;
-        return fmi2OK;
+        *(fmi2Real *)value = c->last_successful_time;
+    } else { /* fmi2Terminated: after a failed step the slave cannot go on; otherwise it never asks to stop */
+        *(fmi2Boolean *)value = c->state == FMU_STEP_FAILED ? fmi2True : fmi2False;
     }
-    return status_not_available(c, "fmi2GetRealStatus", s);
+    return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component component, const fmi2StatusKind s, fmi2Integer *value)
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_status_call(c, "fmi2GetIntegerStatus", value)) {
-        return fmi2Error;
-    }
-    return status_not_available(c, "fmi2GetIntegerStatus", s);
+    return get_status(c, "fmi2GetStatus", s, value, NO_KIND);
 }
 
-fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value)
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_status_call(c, "fmi2GetBooleanStatus", value)) {
-        return fmi2Error;
-    }
-    if (s == fmi2Terminated) {
-        /* After a failed step the slave cannot go on; otherwise it never asks to stop. */
-        *value = c->state == FMU_STEP_FAILED ? fmi2True : fmi2False;
-        return fmi2OK;
-    }
-    return status_not_available(c, "fmi2GetBooleanStatus", s);
+    return get_status(c, "fmi2GetRealStatus", s, value, fmi2LastSuccessfulTime);
 }
 
-fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, fmi2String *value)
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    fmu_instance *c = (fmu_instance *)component;
-    if (c == NULL || !check_status_call(c, "fmi2GetStringStatus", value)) {
-        return fmi2Error;
-    }
-    return status_not_available(c, "fmi2GetStringStatus", s);
+    return get_status(c, "fmi2GetIntegerStatus", s, value, NO_KIND);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    return get_status(c, "fmi2GetBooleanStatus", s, value, fmi2Terminated);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    return get_status(c, "fmi2GetStringStatus", s, value, NO_KIND);
 }
 
 /* ------------------------------------------------------------------------------------ */
@@ -420,8 +340,7 @@ fmi2Status fmi2GetStringStatus(fmi2Component component, const fmi2StatusKind s, 
 
 static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, const char *capability)
 {
-    fmu_instance *instance = (fmu_instance *)c;
-    return instance == NULL ? fmi2Error : (fmi2Status)fmu_not_supported(instance, function, capability);
+    return (fmi2Status)fmu_not_supported((fmu_instance *)c, function, capability);
 }
 
 #define NO_FMU_STATE "canGetAndSetFMUstate=\"false\""

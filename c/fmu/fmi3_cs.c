@@ -50,20 +50,9 @@ void fmi3_log_without_instance(fmi3InstanceEnvironment environment, fmi3LogMessa
 /* Common functions                                                                     */
 /* ------------------------------------------------------------------------------------ */
 
-const char *fmi3GetVersion(void)
-{
-    return fmi3Version;
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[])
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    if (c == NULL || !fmu_allowed(c, "fmi3SetDebugLogging", FMU_ANY_STATE)) {
-        return fmi3Error;
-    }
-    return (fmi3Status)fmu_set_debug_logging(c, "fmi3SetDebugLogging", loggingOn, nCategories, categories);
-}
+/* fmi3GetVersion, fmi3SetDebugLogging, fmi3FreeInstance, fmi3ExitInitializationMode,
+   fmi3Terminate, fmi3Reset */
+FMU_DEFINE_COMMON_CALLS(fmi3, fmi3Instance)
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
@@ -111,11 +100,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
     return c;
 }
 
-void fmi3FreeInstance(fmi3Instance instance)
-{
-    fmu_free((fmu_instance *)instance);
-}
-
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
@@ -131,24 +115,6 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     return (fmi3Status)fmu_enter_initialization(c, "fmi3EnterInitializationMode", startTime);
 }
 
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    return c == NULL ? fmi3Error : (fmi3Status)fmu_exit_initialization(c, "fmi3ExitInitializationMode");
-}
-
-fmi3Status fmi3Terminate(fmi3Instance instance)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    return c == NULL ? fmi3Error : (fmi3Status)fmu_terminate(c, "fmi3Terminate");
-}
-
-fmi3Status fmi3Reset(fmi3Instance instance)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    return c == NULL ? fmi3Error : (fmi3Status)fmu_reset(c, "fmi3Reset");
-}
-
 /* ------------------------------------------------------------------------------------ */
 /* Getting and setting values                                                           */
 /* ------------------------------------------------------------------------------------ */
@@ -162,11 +128,7 @@ static int check_access(fmu_instance *c, const char *function, const fmi3ValueRe
                         const void *values, size_t n_values, fmu_type type, int setting)
 {
     size_t k, expected = 0;
-    if (!fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
-        return 0;
-    }
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
-        (void)fmu_fail(c, "%s: NULL value reference or value array", function);
+    if (!fmu_check_request(c, function, nvr, vr, values, setting)) {
         return 0;
     }
     for (k = 0; k < nvr; ++k) {

@@ -18,8 +18,7 @@
 
 static fmi3Status fmi3_unsupported_call(fmi3Instance instance, const char *function, const char *why)
 {
-    fmu_instance *c = (fmu_instance *)instance;
-    return c == NULL ? fmi3Error : (fmi3Status)fmu_not_supported(c, function, why);
+    return (fmi3Status)fmu_not_supported((fmu_instance *)instance, function, why);
 }
 
 static fmi3Instance fmi3_refuse_instantiation(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage,

@@ -136,6 +136,19 @@ int fmu_allowed(fmu_instance *c, const char *function, unsigned mask)
     return 0;
 }
 
+int fmu_check_request(fmu_instance *c, const char *function, size_t nvr, const void *vr, const void *values,
+                      int setting)
+{
+    if (!fmu_allowed(c, function, setting ? FMU_MASK_SET : FMU_MASK_GET)) {
+        return 0;
+    }
+    if (nvr > 0 && (vr == NULL || values == NULL)) {
+        (void)fmu_fail(c, "%s: NULL value reference or value array", function);
+        return 0;
+    }
+    return 1;
+}
+
 const char *fmu_type_name(const fmu_instance *c, fmu_type type)
 {
     switch (type) {
@@ -346,6 +359,9 @@ fmu_status fmu_set_debug_logging(fmu_instance *c, const char *function, int logg
 {
     size_t k;
     int index;
+    if (c == NULL || !fmu_allowed(c, function, FMU_ANY_STATE)) {
+        return FMU_ERROR;
+    }
     if (n == 0) {
         for (index = 0; index < FMU_LOG_CATEGORIES; ++index) {
             c->category_on[index] = logging_on != 0;
@@ -395,7 +411,7 @@ fmu_status fmu_enter_initialization(fmu_instance *c, const char *function, doubl
 fmu_status fmu_exit_initialization(fmu_instance *c, const char *function)
 {
     char problems[2048];
-    if (!fmu_allowed(c, function, FMU_MASK_EXIT_INITIALIZATION)) {
+    if (c == NULL || !fmu_allowed(c, function, FMU_MASK_EXIT_INITIALIZATION)) {
         return FMU_ERROR;
     }
     if (model_configure(c, problems, sizeof problems) > 0) {
@@ -411,7 +427,7 @@ fmu_status fmu_do_step(fmu_instance *c, const char *function, double t, double h
 {
     char text[32];
     fmu_status status;
-    if (!fmu_allowed(c, function, FMU_MASK_DO_STEP)) {
+    if (c == NULL || !fmu_allowed(c, function, FMU_MASK_DO_STEP)) {
         return FMU_ERROR;
     }
     if (!isfinite(t)) {
@@ -441,7 +457,7 @@ fmu_status fmu_do_step(fmu_instance *c, const char *function, double t, double h
 
 fmu_status fmu_terminate(fmu_instance *c, const char *function)
 {
-    if (!fmu_allowed(c, function, FMU_MASK_TERMINATE)) {
+    if (c == NULL || !fmu_allowed(c, function, FMU_MASK_TERMINATE)) {
         return FMU_ERROR;
     }
     c->state = FMU_TERMINATED;
@@ -450,7 +466,7 @@ fmu_status fmu_terminate(fmu_instance *c, const char *function)
 
 fmu_status fmu_reset(fmu_instance *c, const char *function)
 {
-    if (!fmu_allowed(c, function, FMU_ANY_STATE)) {
+    if (c == NULL || !fmu_allowed(c, function, FMU_ANY_STATE)) {
         return FMU_ERROR;
     }
     if (fmu_reset_values(c) != 0) {
@@ -462,5 +478,5 @@ fmu_status fmu_reset(fmu_instance *c, const char *function)
 
 fmu_status fmu_not_supported(fmu_instance *c, const char *function, const char *why)
 {
-    return fmu_fail(c, "%s is not supported (%s)", function, why);
+    return c == NULL ? FMU_ERROR : fmu_fail(c, "%s is not supported (%s)", function, why);
 }

@@ -45,6 +45,12 @@ fmu_status fmu_fail(fmu_instance *c, const char *format, ...)
 /* Is `function` allowed in the current state? If not: log, enter Error, return 0. */
 int fmu_allowed(fmu_instance *c, const char *function, unsigned mask);
 
+/* The start of every get and set: is it allowed now (FMU_MASK_SET or FMU_MASK_GET), and are
+   the value reference and value arrays there when nvr > 0? Logs and enters Error (returns 0)
+   if not. */
+int fmu_check_request(fmu_instance *c, const char *function, size_t nvr, const void *vr, const void *values,
+                      int setting);
+
 /* Can `variable` (table index; scalar: the element for FMI 2, -1 for the whole FMI 3
    variable) be read or (setting != 0) written as `type` now? Logs, naming the variable and
    its value reference vr, and enters Error (returns 0) if not. */
@@ -63,6 +69,7 @@ fmu_status fmu_store_string(fmu_instance *c, const char *function, int scalar, c
 /* After values were set: in initialisation mode the outputs follow them. */
 void fmu_values_changed(fmu_instance *c);
 
+/* The calls both standards make alike. A NULL instance gets FMU_ERROR (there is nothing to log to). */
 fmu_status fmu_set_debug_logging(fmu_instance *c, const char *function, int logging_on, size_t n,
                                  const char *const categories[]);
 fmu_status fmu_enter_initialization(fmu_instance *c, const char *function, double start_time);
@@ -70,6 +77,38 @@ fmu_status fmu_exit_initialization(fmu_instance *c, const char *function);
 fmu_status fmu_do_step(fmu_instance *c, const char *function, double t, double h);
 fmu_status fmu_terminate(fmu_instance *c, const char *function);
 fmu_status fmu_reset(fmu_instance *c, const char *function);
+
+/* The calls the FMI 2 and FMI 3 APIs map alike onto the layer, defined for prefix fmiX (fmi2 or
+   fmi3) and the standard's instance type: fmiXGetVersion, fmiXSetDebugLogging, fmiXFreeInstance,
+   fmiXExitInitializationMode, fmiXTerminate and fmiXReset (back to Instantiated with the start
+   values, and the start time of fmi2SetupExperiment too). */
+#define FMU_DEFINE_COMMON_CALLS(fmiX, Instance)                                                            \
+    const char *fmiX##GetVersion(void)                                                                     \
+    {                                                                                                      \
+        return fmiX##Version;                                                                              \
+    }                                                                                                      \
+    fmiX##Status fmiX##SetDebugLogging(Instance instance, fmiX##Boolean loggingOn, size_t nCategories,     \
+                                       const fmiX##String categories[])                                    \
+    {                                                                                                      \
+        return (fmiX##Status)fmu_set_debug_logging((fmu_instance *)instance, #fmiX "SetDebugLogging",      \
+                                                   loggingOn != 0, nCategories, categories);               \
+    }                                                                                                      \
+    void fmiX##FreeInstance(Instance instance)                                                             \
+    {                                                                                                      \
+        fmu_free((fmu_instance *)instance);                                                                \
+    }                                                                                                      \
+    fmiX##Status fmiX##ExitInitializationMode(Instance instance)                                           \
+    {                                                                                                      \
+        return (fmiX##Status)fmu_exit_initialization((fmu_instance *)instance, #fmiX "ExitInitializationMode"); \
+    }                                                                                                      \
+    fmiX##Status fmiX##Terminate(Instance instance)                                                        \
+    {                                                                                                      \
+        return (fmiX##Status)fmu_terminate((fmu_instance *)instance, #fmiX "Terminate");                   \
+    }                                                                                                      \
+    fmiX##Status fmiX##Reset(Instance instance)                                                            \
+    {                                                                                                      \
+        return (fmiX##Status)fmu_reset((fmu_instance *)instance, #fmiX "Reset");                           \
+    }
 
 /* A function the FMU does not support (its capability flag is false): Error with a message. */
 fmu_status fmu_not_supported(fmu_instance *c, const char *function, const char *why);
