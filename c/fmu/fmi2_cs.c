@@ -211,45 +211,21 @@ static fmi2Status set_values(fmi2Component component, const char *function, cons
     return fmi2OK;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
-{
-    return get_values(c, "fmi2GetReal", vr, nvr, value, FMU_REAL);
-}
+/* fmi2GetType and fmi2SetType on get_values and set_values. */
+#define DEFINE_ACCESSORS(Type, type)                                                                              \
+    fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2##Type value[])     \
+    {                                                                                                             \
+        return get_values(c, "fmi2Get" #Type, vr, nvr, value, type);                                              \
+    }                                                                                                             \
+    fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2##Type value[]) \
+    {                                                                                                             \
+        return set_values(c, "fmi2Set" #Type, vr, nvr, value, type);                                              \
+    }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
-{
-    return get_values(c, "fmi2GetInteger", vr, nvr, value, FMU_INTEGER);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
-{
-    return get_values(c, "fmi2GetBoolean", vr, nvr, value, FMU_BOOLEAN);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
-{
-    return get_values(c, "fmi2GetString", vr, nvr, value, FMU_STRING);
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
-{
-    return set_values(c, "fmi2SetReal", vr, nvr, value, FMU_REAL);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
-{
-    return set_values(c, "fmi2SetInteger", vr, nvr, value, FMU_INTEGER);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
-{
-    return set_values(c, "fmi2SetBoolean", vr, nvr, value, FMU_BOOLEAN);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
-{
-    return set_values(c, "fmi2SetString", vr, nvr, value, FMU_STRING);
-}
+DEFINE_ACCESSORS(Real, FMU_REAL)
+DEFINE_ACCESSORS(Integer, FMU_INTEGER)
+DEFINE_ACCESSORS(Boolean, FMU_BOOLEAN)
+DEFINE_ACCESSORS(String, FMU_STRING)
 
 /* ------------------------------------------------------------------------------------ */
 /* Co-Simulation                                                                        */

@@ -163,102 +163,97 @@ static int check_access(fmu_instance *c, const char *function, const fmi3ValueRe
     return 1;
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[],
-                          size_t nValues)
+/* fmi3GetFloat64/Int32/String: `values` is the fmi3 array of that type, each variable's
+   elements in row-major order. */
+static fmi3Status get_values(fmi3Instance instance, const char *function, const fmi3ValueReference vr[], size_t nvr,
+                             void *values, size_t nValues, fmu_type type)
 {
     fmu_instance *c = (fmu_instance *)instance;
     size_t k, at = 0;
-    if (c == NULL || !check_access(c, "fmi3GetFloat64", vr, nvr, values, nValues, FMU_REAL, 0)) {
+    int e;
+    if (c == NULL || !check_access(c, function, vr, nvr, values, nValues, type, 0)) {
         return fmi3Error;
     }
     for (k = 0; k < nvr; ++k) {
-        if (vr[k] == TIME_VR) {
-            values[at++] = c->time;
-        } else {
-            int variable = (int)vr[k] - 1, count = fmu_element_count(&FMU_MODEL.variables[variable]);
-            memcpy(&values[at], &c->real[c->offset[variable]], sizeof(double) * (size_t)count);
-            at += (size_t)count;
+        int variable = (int)vr[k] - 1, first, count;
+        if (vr[k] == TIME_VR) { /* check_access let it through for Float64 only */
+            ((fmi3Float64 *)values)[at++] = c->time;
+            continue;
         }
+        first = c->offset[variable];
+        count = fmu_element_count(&FMU_MODEL.variables[variable]);
+        switch (type) {
+        case FMU_REAL: memcpy(&((fmi3Float64 *)values)[at], &c->real[first], sizeof(double) * (size_t)count); break;
+        case FMU_INTEGER:
+            for (e = 0; e < count; ++e) {
+                ((fmi3Int32 *)values)[at + (size_t)e] = c->integer[first + e];
+            }
+            break;
+        case FMU_STRING: /* valid until the variable is set again */
+            for (e = 0; e < count; ++e) {
+                ((fmi3String *)values)[at + (size_t)e] = c->string[first + e];
+            }
+            break;
+        case FMU_BOOLEAN: break; /* no variable has it: fmi3_refuse_type answers these calls */
+        }
+        at += (size_t)count;
     }
     return fmi3OK;
 }
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues)
+/* fmi3SetFloat64/Int32/String: `values` as for get_values. */
+static fmi3Status set_values(fmi3Instance instance, const char *function, const fmi3ValueReference vr[], size_t nvr,
+                             const void *values, size_t nValues, fmu_type type)
 {
     fmu_instance *c = (fmu_instance *)instance;
     size_t k, at = 0;
-    if (c == NULL || !check_access(c, "fmi3SetFloat64", vr, nvr, values, nValues, FMU_REAL, 1)) {
+    int e;
+    if (c == NULL || !check_access(c, function, vr, nvr, values, nValues, type, 1)) {
         return fmi3Error;
     }
-    for (k = 0; k < nvr; ++k) {
-        int variable = (int)vr[k] - 1, count = fmu_element_count(&FMU_MODEL.variables[variable]);
-        memcpy(&c->real[c->offset[variable]], &values[at], sizeof(double) * (size_t)count);
+    for (k = 0; k < nvr; ++k) { /* never `time`: check_access refuses to set it */
+        int variable = (int)vr[k] - 1, first = c->offset[variable];
+        int count = fmu_element_count(&FMU_MODEL.variables[variable]);
+        switch (type) {
+        case FMU_REAL:
+            memcpy(&c->real[first], &((const fmi3Float64 *)values)[at], sizeof(double) * (size_t)count);
+            break;
+        case FMU_INTEGER:
+            for (e = 0; e < count; ++e) {
+                c->integer[first + e] = ((const fmi3Int32 *)values)[at + (size_t)e];
+            }
+            break;
+        case FMU_STRING:
+            for (e = 0; e < count; ++e) {
+                if (fmu_store_string(c, function, first + e, ((const fmi3String *)values)[at + (size_t)e]) != FMU_OK) {
+                    return fmi3Error;
+                }
+            }
+            break;
+        case FMU_BOOLEAN: break;
+        }
         at += (size_t)count;
     }
     fmu_values_changed(c);
     return fmi3OK;
 }
 
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[],
-                        size_t nValues)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi3GetInt32", vr, nvr, values, nValues, FMU_INTEGER, 0)) {
-        return fmi3Error;
+/* fmi3GetType and fmi3SetType on get_values and set_values. */
+#define DEFINE_ACCESSORS(Type, type)                                                                              \
+    fmi3Status fmi3Get##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3##Type values[], \
+                             size_t nValues)                                                                      \
+    {                                                                                                             \
+        return get_values(instance, "fmi3Get" #Type, vr, nvr, values, nValues, type);                             \
+    }                                                                                                             \
+    fmi3Status fmi3Set##Type(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,                    \
+                             const fmi3##Type values[], size_t nValues)                                           \
+    {                                                                                                             \
+        return set_values(instance, "fmi3Set" #Type, vr, nvr, values, nValues, type);                             \
     }
-    for (k = 0; k < nvr; ++k) { /* the Int32 variables are scalars */
-        values[k] = c->integer[c->offset[vr[k] - 1]];
-    }
-    return fmi3OK;
-}
 
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[],
-                        size_t nValues)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi3SetInt32", vr, nvr, values, nValues, FMU_INTEGER, 1)) {
-        return fmi3Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        c->integer[c->offset[vr[k] - 1]] = values[k];
-    }
-    fmu_values_changed(c);
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
-                         size_t nValues)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi3GetString", vr, nvr, values, nValues, FMU_STRING, 0)) {
-        return fmi3Error;
-    }
-    for (k = 0; k < nvr; ++k) { /* valid until the variable is set again */
-        values[k] = c->string[c->offset[vr[k] - 1]];
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         const fmi3String values[], size_t nValues)
-{
-    fmu_instance *c = (fmu_instance *)instance;
-    size_t k;
-    if (c == NULL || !check_access(c, "fmi3SetString", vr, nvr, values, nValues, FMU_STRING, 1)) {
-        return fmi3Error;
-    }
-    for (k = 0; k < nvr; ++k) {
-        if (fmu_store_string(c, "fmi3SetString", c->offset[vr[k] - 1], values[k]) != FMU_OK) {
-            return fmi3Error;
-        }
-    }
-    fmu_values_changed(c);
-    return fmi3OK;
-}
+DEFINE_ACCESSORS(Float64, FMU_REAL)
+DEFINE_ACCESSORS(Int32, FMU_INTEGER)
+DEFINE_ACCESSORS(String, FMU_STRING)
 
 fmi3Status fmi3_refuse_type(fmi3Instance instance, const char *function, const fmi3ValueReference vr[],
                             size_t nvr, const char *type, int setting)
