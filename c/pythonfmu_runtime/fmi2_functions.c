@@ -18,37 +18,12 @@ const char *const slave_real_setter = "set_real";
 
 static void log_to_host(void *context, int status, const char *category, const char *message) {
     Instance *instance = context;
-    if (instance->callbacks.logger) {
-        instance->callbacks.logger(instance->callbacks.componentEnvironment, instance->name, (fmi2Status)status,
-                                   category, "%s", message);
-    }
+    fmi2CallbackLogger logger = (fmi2CallbackLogger)instance->host_logger;
+    if (logger) logger(instance->host_environment, instance->name, (fmi2Status)status, category, "%s", message);
 }
 
-static const char *state_name(State state) {
-    switch (state) {
-    case INSTANTIATED: return "Instantiated";
-    case INITIALIZATION_MODE: return "InitializationMode";
-    case STEP_COMPLETE: return "StepComplete";
-    case STEP_FAILED: return "StepFailed";
-    case TERMINATED: return "Terminated";
-    default: return "Error";
-    }
-}
-
-int fmi2_allowed(Instance *instance, const char *function, unsigned states) {
-    if (instance->state & states) return 1;
-    slave_log(&instance->slave, SLAVE_ERROR, "%s is not allowed in state %s", function, state_name(instance->state));
-    return 0;
-}
-
-fmi2Status fmi2_finish(Instance *instance, int status, State next) {
-    if (status == SLAVE_OK || status == SLAVE_WARNING) {
-        instance->state = next;
-    } else if (status >= SLAVE_ERROR) {
-        instance->state = ERROR_STATE;
-    }
-    return (fmi2Status)status;
-}
+static const char *const state_names[STATE_COUNT] = {"Instantiated", "InitializationMode", "StepComplete",
+                                                     "StepFailed", "Terminated", "Error"};
 
 /* file:///a/b%20c, file://localhost/a, file:/a or a plain path -> /a/b c (no trailing slash). */
 static char *resource_folder(const char *location) {
@@ -76,84 +51,35 @@ static char *resource_folder(const char *location) {
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-void fmi2_release_strings(Instance *instance) {
-    for (size_t i = 0; i < instance->string_count; i++) free(instance->strings[i]);
-    free(instance->strings);
-    instance->strings = NULL;
-    instance->string_count = 0;
-}
-
-static void free_instance(Instance *instance) {
-    slave_destroy(&instance->slave);
-    fmi2_release_strings(instance);
-    free(instance->name);
-    free(instance);
-}
-
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    Instance *instance = calloc(1, sizeof *instance);
+    Instance *instance = instance_new(instanceName, state_names, functions ? functions->componentEnvironment : NULL,
+                                      functions ? (void (*)(void))functions->logger : NULL, log_to_host,
+                                      loggingOn == fmi2True);
     if (!instance) return NULL;
-    instance->name = strdup(instanceName ? instanceName : "");
-    if (functions) instance->callbacks = *functions;
-    instance->slave.log = log_to_host;
-    instance->slave.log_context = instance;
-    instance->slave.logging_on = loggingOn == fmi2True;
-    instance->last_successful_time = 0.0;
-    char reason[1024];
     char *resources = NULL;
-    if (!instance->name) goto fail;
     if (fmuType != fmi2CoSimulation) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi2Instantiate: this FMU supports Co-Simulation only");
-        goto fail;
-    }
-    if (!fmuResourceLocation || !(resources = resource_folder(fmuResourceLocation))) {
+    } else if (!fmuResourceLocation || !(resources = resource_folder(fmuResourceLocation))) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi2Instantiate: no resource location given");
-        goto fail;
+    } else {
+        return instance_start(instance, "fmi2Instantiate", resources, "guid", fmuGUID, visible == fmi2True,
+                              "pythonfmu.fmi2slave", "Fmi2Slave");
     }
-    if (slave_check_token(&instance->slave, "fmi2Instantiate", resources, "guid", fmuGUID) != 0) goto fail;
-    if (python_attach(reason, sizeof reason) != 0) {
-        slave_log(&instance->slave, SLAVE_ERROR, "fmi2Instantiate: %s", reason);
-        goto fail;
-    }
-    if (slave_create(&instance->slave, "fmi2Instantiate", resources, instance->name, visible == fmi2True,
-                     "pythonfmu.fmi2slave", "Fmi2Slave") != 0)
-        goto fail;
-    free(resources);
-    instance->state = INSTANTIATED;
-    return instance;
-fail:
-    free(resources);
-    free_instance(instance);
+    instance_free(instance);
     return NULL;
 }
 
-void fmi2FreeInstance(fmi2Component c) {
-    if (c) free_instance((Instance *)c);
-}
-
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[]) {
-    (void)nCategories;
-    (void)categories;
-    INSTANCE("fmi2SetDebugLogging", ANY_STATE)
-    instance->slave.logging_on = loggingOn == fmi2True;
-    return fmi2OK;
-}
-
-/* slave.<method>(*args) as one FMI call. */
-static fmi2Status simple_call(Instance *instance, const char *function, const char *method, PyObject *args,
-                              State next) {
-    return fmi2_finish(instance, slave_call_simple(&instance->slave, function, method, args), next);
-}
+/* fmi2FreeInstance, fmi2SetDebugLogging, fmi2ExitInitializationMode, fmi2Terminate, fmi2Reset */
+RUNTIME_DEFINE_COMMON_CALLS(fmi2, fmi2Component)
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     INSTANCE("fmi2SetupExperiment", INSTANTIATED)
     instance->last_successful_time = startTime;
     PyGILStateToken gil;
-    if (slave_enter(&instance->slave, "fmi2SetupExperiment", &gil) != 0) return fmi2_finish(instance, SLAVE_ERROR, 0);
+    if (slave_enter(&instance->slave, "fmi2SetupExperiment", &gil) != 0) return FINISH(SLAVE_ERROR, 0);
     PyObject *args = py.PyTuple_New(3);
     if (args) {
         py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(startTime));
@@ -173,37 +99,26 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     PyObject *result = args ? slave_call(&instance->slave, "fmi2SetupExperiment", "setup_experiment", args) : NULL;
     python_release(result);
     slave_leave(gil);
-    return fmi2_finish(instance, result ? SLAVE_OK : SLAVE_ERROR, INSTANTIATED);
+    return FINISH(result ? SLAVE_OK : SLAVE_ERROR, INSTANTIATED);
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     INSTANCE("fmi2EnterInitializationMode", INSTANTIATED)
-    return simple_call(instance, "fmi2EnterInitializationMode", "enter_initialization_mode", NULL,
-                       INITIALIZATION_MODE);
-}
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    INSTANCE("fmi2ExitInitializationMode", INITIALIZATION_MODE)
-    int status = slave_call_simple(&instance->slave, "fmi2ExitInitializationMode", "exit_initialization_mode", NULL);
-    if (status == SLAVE_OK) status = slave_bind(&instance->slave, "fmi2ExitInitializationMode");
-    return fmi2_finish(instance, status, STEP_COMPLETE);
+    return FINISH(slave_call_simple(&instance->slave, "fmi2EnterInitializationMode", "enter_initialization_mode", NULL),
+                  INITIALIZATION_MODE);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    INSTANCE("fmi2DoStep", STEP_COMPLETE)
+    INSTANCE("fmi2DoStep", STEP_MODE)
     int status;
     if (instance->slave.step) {
         status = slave_step(&instance->slave, "fmi2DoStep", currentCommunicationPoint, communicationStepSize);
     } else {
         PyGILStateToken gil;
-        if (slave_enter(&instance->slave, "fmi2DoStep", &gil) != 0) return fmi2_finish(instance, SLAVE_ERROR, 0);
-        PyObject *args = py.PyTuple_New(2);
-        if (args) {
-            py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(currentCommunicationPoint));
-            py.PyTuple_SetItem(args, 1, py.PyFloat_FromDouble(communicationStepSize));
-        }
+        if (slave_enter(&instance->slave, "fmi2DoStep", &gil) != 0) return FINISH(SLAVE_ERROR, 0);
+        PyObject *args = instance_step_arguments(currentCommunicationPoint, communicationStepSize);
         PyObject *result = args ? slave_call(&instance->slave, "fmi2DoStep", "do_step", args) : NULL;
         int accepted = result ? py.PyObject_IsTrue(result) : -1;
         if (result && accepted < 0) slave_report_exception(&instance->slave, "fmi2DoStep");
@@ -214,9 +129,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (status == SLAVE_OK) {
         instance->last_successful_time = currentCommunicationPoint + communicationStepSize;
     } else if (status == SLAVE_DISCARD) {
-        instance->state = STEP_FAILED;
+        instance->state = STEP_DISCARDED;
     }
-    return fmi2_finish(instance, status, STEP_COMPLETE);
+    return FINISH(status, STEP_MODE);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
@@ -225,13 +140,3 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return fmi2Error;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) {
-    INSTANCE("fmi2Terminate", STEP_COMPLETE | STEP_FAILED | ERROR_STATE)
-    return simple_call(instance, "fmi2Terminate", "terminate", NULL, TERMINATED);
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-    INSTANCE("fmi2Reset", ANY_STATE)
-    instance->last_successful_time = 0.0;
-    return fmi2_finish(instance, slave_recreate(&instance->slave, "fmi2Reset"), INSTANTIATED);
-}

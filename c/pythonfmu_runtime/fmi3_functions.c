@@ -18,48 +18,12 @@ const char *const slave_real_setter = "set_float64";
 
 static void log_to_host(void *context, int status, const char *category, const char *message) {
     Instance *instance = context;
-    if (instance->log_message) instance->log_message(instance->environment, (fmi3Status)status, category, message);
+    fmi3LogMessageCallback logger = (fmi3LogMessageCallback)instance->host_logger;
+    if (logger) logger(instance->host_environment, (fmi3Status)status, category, message);
 }
 
-static const char *state_name(State state) {
-    switch (state) {
-    case INSTANTIATED: return "Instantiated";
-    case INITIALIZATION_MODE: return "InitializationMode";
-    case STEP_MODE: return "StepMode";
-    case STEP_DISCARDED: return "StepMode (after a discarded step)";
-    case TERMINATED: return "Terminated";
-    default: return "Error";
-    }
-}
-
-int fmi3_allowed(Instance *instance, const char *function, unsigned states) {
-    if (instance->state & states) return 1;
-    slave_log(&instance->slave, SLAVE_ERROR, "%s is not allowed in state %s", function, state_name(instance->state));
-    return 0;
-}
-
-fmi3Status fmi3_finish(Instance *instance, int status, State next) {
-    if (status == SLAVE_OK || status == SLAVE_WARNING) {
-        instance->state = next;
-    } else if (status >= SLAVE_ERROR) {
-        instance->state = ERROR_STATE;
-    }
-    return (fmi3Status)status;
-}
-
-void fmi3_release_strings(Instance *instance) {
-    for (size_t i = 0; i < instance->string_count; i++) free(instance->strings[i]);
-    free(instance->strings);
-    instance->strings = NULL;
-    instance->string_count = 0;
-}
-
-static void free_instance(Instance *instance) {
-    slave_destroy(&instance->slave);
-    fmi3_release_strings(instance);
-    free(instance->name);
-    free(instance);
-}
+static const char *const state_names[STATE_COUNT] = {"Instantiated", "InitializationMode", "StepMode",
+                                                     "StepMode (after a discarded step)", "Terminated", "Error"};
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -73,72 +37,34 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
-    Instance *instance = calloc(1, sizeof *instance);
+    Instance *instance = instance_new(instanceName, state_names, instanceEnvironment, (void (*)(void))logMessage,
+                                      log_to_host, loggingOn);
     if (!instance) return NULL;
-    instance->name = strdup(instanceName ? instanceName : "");
-    instance->environment = instanceEnvironment;
-    instance->log_message = logMessage;
-    instance->slave.log = log_to_host;
-    instance->slave.log_context = instance;
-    instance->slave.logging_on = loggingOn;
-    char reason[1024];
     char *resources = NULL;
-    if (!instance->name) goto fail;
     if (eventModeUsed) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: event mode is not supported "
                   "(hasEventMode is false)");
-        goto fail;
-    }
-    if (!resourcePath || !(resources = strdup(resourcePath))) {
+    } else if (!resourcePath || !(resources = strdup(resourcePath))) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: no resource path given");
-        goto fail;
+    } else {
+        for (size_t n = strlen(resources); n > 1 && resources[n - 1] == '/'; n--) resources[n - 1] = '\0';
+        return instance_start(instance, "fmi3InstantiateCoSimulation", resources, "instantiationToken",
+                              instantiationToken, visible, "pythonfmu3.fmi3slave", "Fmi3Slave");
     }
-    for (size_t n = strlen(resources); n > 1 && resources[n - 1] == '/'; n--) resources[n - 1] = '\0';
-    if (slave_check_token(&instance->slave, "fmi3InstantiateCoSimulation", resources, "instantiationToken",
-                          instantiationToken) != 0)
-        goto fail;
-    if (python_attach(reason, sizeof reason) != 0) {
-        slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: %s", reason);
-        goto fail;
-    }
-    if (slave_create(&instance->slave, "fmi3InstantiateCoSimulation", resources, instance->name, visible,
-                     "pythonfmu3.fmi3slave", "Fmi3Slave") != 0)
-        goto fail;
-    free(resources);
-    instance->state = INSTANTIATED;
-    return instance;
-fail:
-    free(resources);
-    free_instance(instance);
+    instance_free(instance);
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance c) {
-    if (c) free_instance((Instance *)c);
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[]) {
-    (void)nCategories, (void)categories;
-    INSTANCE("fmi3SetDebugLogging", ANY_STATE)
-    instance->slave.logging_on = loggingOn;
-    return fmi3OK;
-}
+/* fmi3FreeInstance, fmi3SetDebugLogging, fmi3ExitInitializationMode, fmi3Terminate, fmi3Reset */
+RUNTIME_DEFINE_COMMON_CALLS(fmi3, fmi3Instance)
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     /* as pythonfmu3's binary: the Python API has no place for the experiment here */
     (void)toleranceDefined, (void)tolerance, (void)startTime, (void)stopTimeDefined, (void)stopTime;
     INSTANCE("fmi3EnterInitializationMode", INSTANTIATED)
-    int status = slave_call_simple(&instance->slave, "fmi3EnterInitializationMode", "enter_initialization_mode", NULL);
-    return fmi3_finish(instance, status, INITIALIZATION_MODE);
-}
-
-fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    INSTANCE("fmi3ExitInitializationMode", INITIALIZATION_MODE)
-    int status = slave_call_simple(&instance->slave, "fmi3ExitInitializationMode", "exit_initialization_mode", NULL);
-    if (status == SLAVE_OK) status = slave_bind(&instance->slave, "fmi3ExitInitializationMode");
-    return fmi3_finish(instance, status, STEP_MODE);
+    return FINISH(slave_call_simple(&instance->slave, "fmi3EnterInitializationMode", "enter_initialization_mode", NULL),
+                  INITIALIZATION_MODE);
 }
 
 /* do_step through the slave (no fast path): the status and terminateSimulation of its result. */
@@ -146,11 +72,7 @@ static int plain_step(Instance *instance, double time, double step_size, fmi3Boo
     static const char function[] = "fmi3DoStep";
     PyGILStateToken gil;
     if (slave_enter(&instance->slave, function, &gil) != 0) return SLAVE_ERROR;
-    PyObject *args = py.PyTuple_New(2);
-    if (args) {
-        py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(time));
-        py.PyTuple_SetItem(args, 1, py.PyFloat_FromDouble(step_size));
-    }
+    PyObject *args = instance_step_arguments(time, step_size);
     PyObject *result = args ? slave_call(&instance->slave, function, "do_step", args) : NULL;
     int status = SLAVE_ERROR;
     if (result) {
@@ -194,17 +116,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi
                                                       : currentCommunicationPoint;
     }
     if (status == SLAVE_DISCARD) instance->state = STEP_DISCARDED;
-    return fmi3_finish(instance, status, STEP_MODE);
-}
-
-fmi3Status fmi3Terminate(fmi3Instance c) {
-    INSTANCE("fmi3Terminate", STEP_MODE | STEP_DISCARDED | ERROR_STATE)
-    return fmi3_finish(instance, slave_call_simple(&instance->slave, "fmi3Terminate", "terminate", NULL), TERMINATED);
-}
-
-fmi3Status fmi3Reset(fmi3Instance c) {
-    INSTANCE("fmi3Reset", ANY_STATE)
-    return fmi3_finish(instance, slave_recreate(&instance->slave, "fmi3Reset"), INSTANTIATED);
+    return FINISH(status, STEP_MODE);
 }
 
 /* ---- what pythonfmu3 slaves do not provide (the list shared with the compiled blocks:

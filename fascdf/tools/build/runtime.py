@@ -30,9 +30,10 @@ HEADERS = {2: PROJECT_ROOT / "c" / "include" / "fmi2", 3: PROJECT_ROOT / "c" / "
 #: The lists of unsupported functions shared with the compiled blocks' FMI layer (c/fmu).
 SHARED_HEADER_DIR = PROJECT_ROOT / "c" / "fmu"
 SHARED_HEADERS = {2: ("fmi2_unsupported.h",), 3: ("fmi3_unsupported.h",)}
-#: Sources of each FMI version's library (python_api.c and slave.c are shared).
-SOURCES = {2: ("python_api.c", "slave.c", "fast_path.c", "fmi2_functions.c", "fmi2_values.c"),
-           3: ("python_api.c", "slave.c", "fast_path.c", "fmi3_functions.c", "fmi3_values.c")}
+#: Sources of each FMI version's library (all but the fmi2_/fmi3_ files are shared).
+_SHARED_SOURCES = ("python_api.c", "slave.c", "fast_path.c", "instance.c", "values.c")
+SOURCES = {2: (*_SHARED_SOURCES, "fmi2_functions.c", "fmi2_values.c"),
+           3: (*_SHARED_SOURCES, "fmi3_functions.c", "fmi3_values.c")}
 #: -fvisibility=hidden: only the FMI functions are exported. No -g: no build paths in the binary.
 FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 LIBS = ("-ldl", "-lpthread")

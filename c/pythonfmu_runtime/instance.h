@@ -1,0 +1,138 @@
+/* The FMU instance of both FMI versions (instance.c: lifecycle, states; values.c: values and
+ * FMU states through the slave). fmi2_*.c and fmi3_*.c translate their standard's calls,
+ * types and state names onto these; nothing here includes an FMI header. */
+#ifndef FASCDF_INSTANCE_H
+#define FASCDF_INSTANCE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "slave.h"
+
+typedef enum {
+    INSTANTIATED = 1 << 0,
+    INITIALIZATION_MODE = 1 << 1,
+    STEP_MODE = 1 << 2,      /* FMI 2 StepComplete */
+    STEP_DISCARDED = 1 << 3, /* the last step returned Discard (FMI 2 StepFailed) */
+    TERMINATED = 1 << 4,
+    ERROR_STATE = 1 << 5,
+} State;
+
+#define STATE_COUNT 6
+#define ANY_STATE (INSTANTIATED | INITIALIZATION_MODE | STEP_MODE | STEP_DISCARDED | TERMINATED | ERROR_STATE)
+#define CAN_GET ANY_STATE
+#define CAN_SET (INSTANTIATED | INITIALIZATION_MODE | STEP_MODE)
+#define CAN_SAVE (INSTANTIATED | INITIALIZATION_MODE | STEP_MODE | STEP_DISCARDED | TERMINATED)
+
+typedef struct {
+    Slave slave;
+    char *name;
+    State state;
+    const char *const *state_names; /* the standard's name of each state, by bit (STATE_COUNT) */
+    void *host_environment;         /* the importer's environment and logger, handed back by */
+    void (*host_logger)(void);      /* the version's log function (cast to its logger type) */
+    double last_successful_time;    /* what fmi2GetRealStatus reports */
+    char **strings;                 /* what the last get of Strings returned, owned here */
+    size_t string_count;
+} Instance;
+
+/* A new instance (state 0 until instance_start) whose slave logs through `log` with the
+ * instance as context; NULL if out of memory. */
+Instance *instance_new(const char *name, const char *const state_names[STATE_COUNT], void *host_environment,
+                       void (*host_logger)(void), SlaveLogFunction log, int logging_on);
+
+/* Check the token, join or start Python and create the slave from the FMU's resources folder
+ * (freed here): the instance in state Instantiated, or NULL after logging why (the instance
+ * freed). */
+Instance *instance_start(Instance *instance, const char *function, char *resources, const char *token_attribute,
+                         const char *token, int visible, const char *base_module, const char *base_class);
+
+void instance_free(Instance *instance);
+
+/* 0 (after logging why) if `function` may not be called in the instance's state. */
+int instance_allowed(Instance *instance, const char *function, unsigned states);
+
+/* The status a call returns (a SLAVE_* code, which is the FMI status); OK/Warning move to
+ * `next`, an Error to the Error state. */
+int instance_finish(Instance *instance, int status, State next);
+
+/* The start of a call on instance c of type `states`: returns `error` from the calling
+ * function if c is NULL or the call is not allowed now; defines `instance`. */
+#define INSTANCE_OR_RETURN(function, states, error)                     \
+    Instance *instance = (Instance *)c;                                 \
+    if (!instance) return error;                                        \
+    if (!instance_allowed(instance, function, states)) return error;
+
+/* The calls both FMI versions make alike, for prefix fmiX (fmi2 or fmi3) and the standard's
+ * instance type, on the including file's INSTANCE and FINISH: fmiXFreeInstance,
+ * fmiXSetDebugLogging (on or off for the slave's own categories), fmiXExitInitializationMode,
+ * fmiXTerminate and fmiXReset (a fresh slave object; the last successful time back to 0). */
+#define RUNTIME_DEFINE_COMMON_CALLS(fmiX, InstanceType)                                                          \
+    void fmiX##FreeInstance(InstanceType c) {                                                                    \
+        if (c) instance_free((Instance *)c);                                                                     \
+    }                                                                                                            \
+    fmiX##Status fmiX##SetDebugLogging(InstanceType c, fmiX##Boolean loggingOn, size_t nCategories,              \
+                                       const fmiX##String categories[]) {                                        \
+        (void)nCategories, (void)categories;                                                                     \
+        INSTANCE(#fmiX "SetDebugLogging", ANY_STATE)                                                             \
+        instance->slave.logging_on = loggingOn == fmiX##True;                                                    \
+        return fmiX##OK;                                                                                         \
+    }                                                                                                            \
+    fmiX##Status fmiX##ExitInitializationMode(InstanceType c) {                                                  \
+        INSTANCE(#fmiX "ExitInitializationMode", INITIALIZATION_MODE)                                            \
+        return FINISH(instance_exit_initialization(instance, #fmiX "ExitInitializationMode"), STEP_MODE);        \
+    }                                                                                                            \
+    fmiX##Status fmiX##Terminate(InstanceType c) {                                                               \
+        INSTANCE(#fmiX "Terminate", STEP_MODE | STEP_DISCARDED | ERROR_STATE)                                    \
+        return FINISH(slave_call_simple(&instance->slave, #fmiX "Terminate", "terminate", NULL), TERMINATED);    \
+    }                                                                                                            \
+    fmiX##Status fmiX##Reset(InstanceType c) {                                                                   \
+        INSTANCE(#fmiX "Reset", ANY_STATE)                                                                       \
+        instance->last_successful_time = 0.0;                                                                    \
+        return FINISH(slave_recreate(&instance->slave, #fmiX "Reset"), INSTANTIATED);                            \
+    }
+
+/* Free what the last get of Strings returned. */
+void instance_release_strings(Instance *instance);
+
+/* slave.exit_initialization_mode(), then the fast path's binding: SLAVE_OK or SLAVE_ERROR. */
+int instance_exit_initialization(Instance *instance, const char *function);
+
+/* (time, step_size) as a new tuple for do_step, or NULL. GIL held. */
+PyObject *instance_step_arguments(double time, double step_size);
+
+/* ---- values.c ---------------------------------------------------------------------------- */
+
+/* The C types of the FMI value arrays. */
+typedef enum {
+    VALUE_DOUBLE,      /* fmi2Real, fmi3Float64 */
+    VALUE_INT32,       /* fmi2Integer (int), fmi3Int32 */
+    VALUE_INT64,       /* fmi3Int64 */
+    VALUE_UINT64,      /* fmi3UInt64 (an int, or pythonfmu3's ctypes.c_uint64) */
+    VALUE_INT_BOOLEAN, /* fmi2Boolean: int, fmi2True or fmi2False */
+    VALUE_BOOL,        /* fmi3Boolean: bool */
+    VALUE_STRING,      /* fmi2String, fmi3String: owned by the instance until the next get */
+} ValueType;
+
+/* getter(vrs) through the slave: its n_values values into out (at positions where[i], or
+ * 0..n_values-1). SLAVE_OK or SLAVE_ERROR (logged). */
+int values_get(Instance *instance, const char *function, const char *getter, ValueType type, const uint32_t vr[],
+               size_t nvr, void *out, size_t n_values, const size_t *where);
+
+/* setter(vrs, values) through the slave, the values read from in (at positions where[i], or
+ * 0..n_values-1). SLAVE_OK or SLAVE_ERROR (logged). */
+int values_set(Instance *instance, const char *function, const char *setter, ValueType type, const uint32_t vr[],
+               size_t nvr, const void *in, size_t n_values, const size_t *where);
+
+/* FMU states: the slave's _get_fmu_state() object, held as the fmi2FMUstate / fmi3FMUState.
+ * Each returns SLAVE_OK or SLAVE_ERROR (logged). */
+int values_get_state(Instance *instance, const char *function, void **state);
+int values_set_state(Instance *instance, const char *function, void *state);
+int values_free_state(Instance *instance, const char *function, void **state);
+/* The serialised state's length into *size, and (if out) its bytes, if *size allows. */
+int values_serialise_state(Instance *instance, const char *function, void *state, unsigned char *out, size_t *size);
+int values_deserialise_state(Instance *instance, const char *function, const unsigned char *bytes, size_t size,
+                             void **state);
+
+#endif
