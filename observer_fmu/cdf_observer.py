@@ -347,7 +347,10 @@ class ManipulatorObserver:
         if not (math.isfinite(h) and h > 0.0):
             raise ObserverDesignError(f"sampling period h must be positive, got {h}")
         self.h = float(h)
-        Ad, B0, B1 = hold_discretisation(self.design.error_matrix, self.h)
+        self.bind_discretisation(*hold_discretisation(self.design.error_matrix, self.h))
+
+    def bind_discretisation(self, Ad: np.ndarray, B0: np.ndarray, B1: np.ndarray) -> None:
+        """Fold (Ad, B0, B1) of one sampling period into the kernels (tests pass other ones)."""
         c_y = self.design.L.copy()
         c_y[0] -= self.params.damping_ratio
         self._held, self._extrapolated, self._d1_of = self._make_kernels(

@@ -89,12 +89,11 @@ def test_why_the_observer_needs_a_correctly_rounded_propagator(compiled_trees: d
     """The finding behind la_expm's long double (c/cdf_observer/README.md), shown on the Python
     observer over 2 s of the paper run: one-ulp changes of the propagator Ad move the
     estimates by more than the 1e-12 the compiled block must meet, while swapping SciPy's
-    discretisation for the correctly rounded one moves them by far less. (ReferenceObserver
-    is the Python block's numerics, bit for bit, with its matrices as plain attributes.)"""
+    discretisation for the correctly rounded one moves them by far less. (The block's own
+    core, given the changed matrices through bind_discretisation.)"""
     mpmath = pytest.importorskip("mpmath")
-    from reference_cores import ReferenceObserver as ManipulatorObserver
-
     from fascdf_common.manipulator import ManipulatorParameters
+    from observer_fmu.cdf_observer import ManipulatorObserver, hold_discretisation
 
     system, result, _ = cached_run(compiled_trees[2], "paper_sim_d2", stop_time=2.0)
     ys, us, h = result.signals["plant.y"][:-1], result.signals["controller.u"][:-1], system.step
@@ -111,7 +110,9 @@ def test_why_the_observer_needs_a_correctly_rounded_propagator(compiled_trees: d
 
     def one_ulp(observer: Any) -> None:
         rng = np.random.default_rng(7)
-        observer._Ad = [[float(v + rng.integers(-1, 2) * np.spacing(abs(v))) for v in row] for row in observer._Ad]
+        Ad, B0, B1 = hold_discretisation(observer.design.error_matrix, h)
+        observer.bind_discretisation(
+            np.array([[float(v + rng.integers(-1, 2) * np.spacing(abs(v))) for v in row] for row in Ad]), B0, B1)
 
     def correctly_rounded(observer: Any) -> None:
         mpmath.mp.prec = 256
@@ -120,12 +121,7 @@ def test_why_the_observer_needs_a_correctly_rounded_propagator(compiled_trees: d
         block[:n, :n], block[:n, n:2 * n], block[n:2 * n, 2 * n:] = A * h, np.eye(n) * h, np.eye(n)
         exact = mpmath.expm(mpmath.matrix(block.tolist()))
         E = np.array([[float(exact[i, j]) for j in range(3 * n)] for i in range(n)])
-        Ad, B0, B1 = E[:, :n], E[:, n:2 * n], E[:, 2 * n:]
-        c_y = observer.design.L.copy()
-        c_y[0] -= observer.params.damping_ratio
-        observer._Ad = [[float(v) for v in row] for row in Ad]
-        observer._b0y, observer._b02 = [float(v) for v in B0 @ c_y], [float(v) for v in B0[:, 1]]
-        observer._b1y, observer._b12 = [float(v) for v in B1 @ c_y], [float(v) for v in B1[:, 1]]
+        observer.bind_discretisation(E[:, :n], E[:, n:2 * n], E[:, 2 * n:])
 
     scipy_run = estimates(lambda observer: None)
     shifts = {label: max(relative_difference(run[:, j], scipy_run[:, j]) for j in range(4))
