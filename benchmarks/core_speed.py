@@ -1,32 +1,28 @@
-"""Per-step cost of the three numerical cores and their FMU classes: former cores against the plain-float ones.
+"""Per-step cost of the three numerical cores: the plain-float kernels against the same numerics on numpy.
 
-    python benchmarks/core_speed.py [--stop-time 30] [--repeats 5] [--out benchmarks/results/core_speed.json]
+    python benchmarks/core_speed.py [--stop-time 30] [--repeats 5] [--out benchmarks/results/core_speed-<date>.json]
 
 Everything is measured in one fresh interpreter (the script runs itself with --child),
 so both implementations see the same machine state; the parent prints the table and
 writes the JSON (date, load average, versions, every repeat) atomically.
 
 Inputs: the paper run (paper_sim_d2: 1e-4 s, 30 s by default), recorded once from the
-closed loop of the reference cores (tests/paper_loop.py), so both implementations are
-fed the same numbers. Rows:
+closed loop of the live cores (tests/paper_loop.py), so both implementations are fed the
+same numbers. Rows: plant.advance / observer.step / law.control per step, as
+benchmarks/bench.py --profile times them, alone and with every value the block publishes
+read after each step.
 
-  core, call only        plant.advance / observer.step / law.control per step, as
-                         benchmarks/bench.py --profile times them
-  core, call + outputs   the same plus reading every value the block publishes per step
-  FMU class              set_real(inputs), do_step, get_real(all outputs) on the slave
-                         class instantiated in Python, as pythonfmu's binary calls them
-                         (no C layer, no FMI library)
-
-"reference" is the former implementation (tests/reference_cores.py, tests/reference_slaves.py),
-"new" the live one. Each run is timed with time.process_time (CPU time of this process:
-on a shared machine it leaves out time spent waiting for a core; wall time is recorded
-too), repeats alternate reference and new, and a cost is the median over the repeats
-minus the median of an empty loop of the same shape, divided by the number of steps.
-The ratio is new / reference; the target is at most 0.5 per core (the core rows); the FMU
-class rows also time the shared glue (fascdf_common.fmi_slave: set_real, get_real,
-inputs_finite), which the kernels do not change, and carry no target. The child also checks
-how many steps the new and the reference FMU classes publish different values at
-(untimed, in lockstep over the whole run).
+"baseline" is tests/independent_cores.py, the numerics written plainly on numpy arrays
+(the plant: RK4 of the whole state; the observer: the general SampledCdfObserver of
+observer_fmu/cdf_observer.py; the controller: (37)/(38) as printed), "new" the live cores;
+tests/test_fast_cores.py checks that the two agree to round-off. Each run is timed with
+time.process_time (CPU time of this process: on a shared machine it leaves out time spent
+waiting for a core; wall time is recorded too), repeats alternate baseline and new, and a
+cost is the median over the repeats minus the median of an empty loop of the same shape,
+divided by the number of steps. The ratio is new / baseline; there is no target. (The
+kernels' own target, at most half the cost of the cores they replaced, was measured against
+those cores in benchmarks/results/core_speed.json, before they were removed.) The FMU
+classes' own cost is in bench.py --profile ("slave wrappers").
 """
 from __future__ import annotations
 
@@ -51,14 +47,10 @@ for folder in (ROOT, TESTS):
 
 from fascdf.files import atomic_write  # noqa: E402 (after the path setup)
 
-DEFAULT_OUT = ROOT / "benchmarks" / "results" / "core_speed.json"
+DEFAULT_OUT = ROOT / "benchmarks" / "results" / f"core_speed-{datetime.datetime.now(datetime.UTC):%Y-%m-%d}.json"
 MARKER = "CORE_SPEED_RESULT "
-TARGET_RATIO = 0.5
-#: the rows the target applies to: each core's per-step cost, called alone and with its outputs read
-TARGET_ROWS = ("plant_call", "plant_outputs", "observer_call", "observer_outputs", "controller_call",
-               "controller_outputs")
-KINDS = ("reference", "new")
-BLOCKS = ("plant", "observer", "controller")
+#: tests/paper_loop.py's kinds: the numpy baseline and the live cores
+KINDS = ("independent", "new")
 #: row key -> label
 ROWS = {
     "plant_call": "plant core: advance()",
@@ -67,9 +59,6 @@ ROWS = {
     "observer_outputs": "observer core: step() + outputs",
     "controller_call": "controller core: control()",
     "controller_outputs": "controller core: control() + outputs",
-    "plant_fmu_class": "plant FMU class: set_real + do_step + get_real",
-    "observer_fmu_class": "observer FMU class: set_real + do_step + get_real",
-    "controller_fmu_class": "controller FMU class: set_real + do_step + get_real",
 }
 
 
@@ -132,79 +121,6 @@ def core_loops(kind: str, inputs: Any, h: float) -> dict[str, tuple[Callable[[],
             "controller_call": (fresh, controller_call), "controller_outputs": (fresh, controller_outputs)}
 
 
-def slave_classes(kind: str) -> dict[str, type]:
-    if kind == "new":
-        from controller_fmu.fas_controller_slave import FasController
-        from observer_fmu.cdf_observer_slave import CdfObserver
-        from plant_fmu.manipulator_slave import Manipulator
-        return {"plant": Manipulator, "observer": CdfObserver, "controller": FasController}
-    from reference_slaves import ReferenceCdfObserver, ReferenceFasController, ReferenceManipulator
-    return {"plant": ReferenceManipulator, "observer": ReferenceCdfObserver, "controller": ReferenceFasController}
-
-
-#: block -> (connected inputs in the master's order, outputs); the paper system's exchange per step
-EXCHANGE = {
-    "plant": (("u",), ("y", "y_dot", "d1", "d2")),
-    "observer": (("y", "u"), ("z1_hat", "z2_hat", "mu_hat[1]", "mu_hat[2]", "mu_hat[3]", "mu_hat[4]", "d1_hat",
-                              "y_dot_hat")),
-    "controller": (("y", "z2_hat", "d1_hat"), ("u", "beta", "y_d", "y_d_dot", "y_d_ddot")),
-}
-
-
-def fresh_slave(kind: str, block: str) -> tuple[Any, list[int], list[int]]:
-    """An initialised slave of the paper system (default parameters) and its exchanged value references."""
-    slave = slave_classes(kind)[block](instance_name=block)
-    slave.setup_experiment(0.0, None, None)
-    slave.enter_initialization_mode()
-    slave.exit_initialization_mode()
-    by_name = {v.name: v.value_reference for v in slave.vars.values()}
-    in_names, out_names = EXCHANGE[block]
-    return slave, [by_name[n] for n in in_names], [by_name[n] for n in out_names]
-
-
-def block_inputs(inputs: Any) -> dict[str, list[tuple[float, ...]]]:
-    """What the master sets on each block before its do_step(t_k, h)."""
-    return {"plant": list(zip(inputs.u)), "observer": list(zip(inputs.y, inputs.u)),
-            "controller": list(zip(inputs.y_next, inputs.z2_hat, inputs.d1_hat))}
-
-
-def fmu_class_loops(kind: str, inputs: Any, h: float) -> dict[str, tuple[Callable[[], Any], Callable[[], None]]]:
-    """Row key -> (fresh initialised slave, loop of set_real + do_step + get_real)."""
-    series = block_inputs(inputs)
-    holder: dict[str, Any] = {}
-    loops: dict[str, tuple[Callable[[], Any], Callable[[], None]]] = {}
-    for block in BLOCKS:
-        def fresh(block: str = block) -> None:
-            holder[block] = fresh_slave(kind, block)
-
-        def run(block: str = block) -> None:
-            slave, in_vrs, out_vrs = holder[block]
-            set_real, do_step, get_real = slave.set_real, slave.do_step, slave.get_real
-            for tk, values in zip(inputs.t, series[block]):
-                set_real(in_vrs, values)
-                do_step(tk, h)
-                get_real(out_vrs)
-        loops[f"{block}_fmu_class"] = (fresh, run)
-    return loops
-
-
-def fmu_class_mismatches(inputs: Any, h: float) -> dict[str, int]:
-    """Per block: the steps at which the new and the reference FMU class publish different values."""
-    series = block_inputs(inputs)
-    mismatches = {}
-    for block in BLOCKS:
-        (new, new_in, new_out), (ref, ref_in, ref_out) = fresh_slave("new", block), fresh_slave("reference", block)
-        count = 0
-        for tk, values in zip(inputs.t, series[block]):
-            new.set_real(new_in, values)
-            ref.set_real(ref_in, values)
-            new.do_step(tk, h)
-            ref.do_step(tk, h)
-            count += new.get_real(new_out) != ref.get_real(ref_out)
-        mismatches[block] = count
-    return mismatches
-
-
 def empty_loops(inputs: Any) -> dict[str, Callable[[], None]]:
     """Loops of the measured shapes doing nothing: their cost is subtracted."""
     def two() -> None:
@@ -233,8 +149,8 @@ def child(stop_time: float, repeats: int) -> dict[str, Any]:
 
     h = PAPER_STEP
     steps = round(stop_time / h)
-    _, inputs = closed_loop("reference", steps, h)
-    cases = {kind: {**core_loops(kind, inputs, h), **fmu_class_loops(kind, inputs, h)} for kind in KINDS}
+    _, inputs = closed_loop("new", steps, h)
+    cases = {kind: core_loops(kind, inputs, h) for kind in KINDS}
     empties = empty_loops(inputs)
     samples: dict[str, dict[str, list[tuple[float, float]]]] = {
         key: {kind: [] for kind in KINDS} for key in ROWS}
@@ -252,8 +168,7 @@ def child(stop_time: float, repeats: int) -> dict[str, Any]:
                 sample = timed(run)
                 if repeat:
                     samples[key][kind].append(sample)
-    return {"steps": steps, "step": h, "samples": samples, "empty_samples": empty_samples,
-            "fmu_class_mismatching_steps": fmu_class_mismatches(inputs, h)}
+    return {"steps": steps, "step": h, "samples": samples, "empty_samples": empty_samples}
 
 
 # -- the parent: fresh child, summary, JSON -------------------------------------------------
@@ -289,29 +204,18 @@ def summarise(result: dict[str, Any]) -> dict[str, Any]:
             row[f"{kind}_wall_us_per_step"] = (statistics.median(s[1] for s in samples) - base_wall) / steps * 1e6
             row[f"{kind}_cpu_s"] = [s[0] for s in samples]
             row[f"{kind}_wall_s"] = [s[1] for s in samples]
-        row["ratio"] = row["new_us_per_step"] / row["reference_us_per_step"]
-        row["wall_ratio"] = row["new_wall_us_per_step"] / row["reference_wall_us_per_step"]
-        if key in TARGET_ROWS:  # the target is per core; the FMU class rows are measured for information
-            row["target"] = f"ratio <= {TARGET_RATIO}"
-            row["result"] = "PASS" if row["ratio"] <= TARGET_RATIO else "FAIL"
-        else:
-            row["target"] = row["result"] = "(no target)"
+        row["ratio"] = row["new_us_per_step"] / row["independent_us_per_step"]
+        row["wall_ratio"] = row["new_wall_us_per_step"] / row["independent_wall_us_per_step"]
         rows[key] = row
-    fmu_sum = {kind: sum(rows[f"{b}_fmu_class"][f"{kind}_us_per_step"] for b in BLOCKS) for kind in KINDS}
-    return {"rows": rows, "empty_loop_cpu_s": {name: cpu for name, (cpu, _) in empty.items()},
-            "fmu_classes_sum_us_per_step": fmu_sum,
-            "fmu_classes_sum_ratio": fmu_sum["new"] / fmu_sum["reference"]}
+    return {"rows": rows, "empty_loop_cpu_s": {name: cpu for name, (cpu, _) in empty.items()}}
 
 
 def table(summary: dict[str, Any]) -> str:
-    lines = ["| row | reference [us/step] | new [us/step] | ratio new/ref (CPU) | ratio (wall) | ratio <= 0.5 |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| row | numpy baseline [us/step] | new [us/step] | ratio new/baseline (CPU) | ratio (wall) |",
+             "|---|---|---|---|---|"]
     for row in summary["rows"].values():
-        lines.append(f"| {row['label']} | {row['reference_us_per_step']:.2f} | {row['new_us_per_step']:.2f} | "
-                     f"{row['ratio']:.3f} | {row['wall_ratio']:.3f} | {row['result']} |")
-    fmu_sum = summary["fmu_classes_sum_us_per_step"]
-    lines.append(f"| three FMU classes together | {fmu_sum['reference']:.2f} | {fmu_sum['new']:.2f} | "
-                 f"{summary['fmu_classes_sum_ratio']:.3f} | | |")
+        lines.append(f"| {row['label']} | {row['independent_us_per_step']:.2f} | {row['new_us_per_step']:.2f} | "
+                     f"{row['ratio']:.3f} | {row['wall_ratio']:.3f} |")
     return "\n".join(lines)
 
 
@@ -348,13 +252,12 @@ def main(argv: list[str] | None = None) -> int:
                     "load_average_at_start": load_at_start, "load_average_at_end": os.getloadavg()},
         "stop_time": args.stop_time, "step": result["step"], "steps": result["steps"], "repeats": args.repeats,
         "timing": "time.process_time per run, median over repeats minus the median of an empty loop, per step",
-        "fmu_class_mismatching_steps": result["fmu_class_mismatching_steps"],
+        "baseline": "tests/independent_cores.py (numpy: RK4 of the whole plant state, SampledCdfObserver, "
+                    "(37)/(38) as printed)",
         **summary,
     }
     document["table_markdown"] = table(summary)
     print(document["table_markdown"])
-    print(f"\nsteps at which the new and the reference FMU classes publish different values: "
-          f"{result['fmu_class_mismatching_steps']}")
     print(f"load average at start {load_at_start}, at end {document['machine']['load_average_at_end']}")
     out = atomic_write(args.out, json.dumps(document, indent=2) + "\n")
     print(f"wrote {out}")

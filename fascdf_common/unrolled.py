@@ -11,7 +11,7 @@ fixed templates and generated identifiers, never from parameter values.
 Every sum is written `0.0 + a0 * x0 + a1 * x1 + ...` and Python evaluates it left to right:
 the same IEEE operations in the same order as the built-in sum() over the products on
 CPython 3.11 (0.0 plus each product in turn) and as a C loop that starts from 0.0. So
-the kernels reproduce the former sum()-based cores bit for bit.
+the kernels reproduced the former sum()-based cores bit for bit (checked when they replaced them).
 """
 from __future__ import annotations
 

@@ -17,8 +17,8 @@ step size (the propagators, dt/2, dt/6, u/a, the d2 constants) is computed once,
 q-dependent sums are written out for the given q (fascdf_common.unrolled), and d1, d2 at
 the end of a step are kept, so the next step starts from them. Each operation is the one
 of the formula as written, in the same order, so the results do not depend on how the
-work is arranged (tests/test_fast_cores.py checks them against the former sum()-based
-implementation bit for bit).
+work is arranged (they were the former sum()-based implementation's bit for bit;
+tests/test_fast_cores.py checks them against RK4 of the whole state on numpy arrays).
 """
 from __future__ import annotations
 

@@ -6,26 +6,26 @@ controller computes u_k+1 from y_k+1 and the estimates at t_k+1. u_0 comes from 
 zero estimates. Parameters: Section 5 (the blocks' defaults), alpha = 2, r = 12, d2 the
 2 Hz triangle of peak 2.
 
-`kind` selects the cores: "new" (plant_fmu, observer_fmu, controller_fmu) or "reference"
-(tests/reference_cores.py, the former numpy/sum()-based implementation).
+`kind` selects the cores: "new" (plant_fmu, observer_fmu, controller_fmu) or "independent"
+(tests/independent_cores.py: the same numerics written plainly from the equations on numpy).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any
 
-from reference_cores import ReferenceControlLaw, ReferenceObserver, ReferencePlant
+from independent_cores import EquationControlLaw, GeneralObserver, TextbookPlant
 
 from controller_fmu.fas_controller import FasControlLaw
 from fascdf_common.manipulator import ManipulatorParameters
 from observer_fmu.cdf_observer import ManipulatorObserver
-from plant_fmu.manipulator import ManipulatorPlant
+from plant_fmu.manipulator import DEFAULT_MAX_SUBSTEP, BoundedDisturbance, ManipulatorPlant
 
 PAPER_STEP = 1e-4
 PAPER_STOP_TIME = 30.0
 PAPER_W = ((0.0, 1.0), (-1.0, 0.0))
 PAPER_S = (0.0, 1.0)
-KINDS = ("new", "reference")
+KINDS = ("new", "independent")
 
 #: What the blocks publish each step, in the master's recording order (mu_hat[1..2] for q = 2).
 SIGNALS = ("y", "y_dot", "d1", "d2", "z1_hat", "z2_hat", "mu_hat[1]", "mu_hat[2]", "d1_hat", "y_dot_hat",
@@ -38,9 +38,10 @@ def paper_cores(kind: str, h: float = PAPER_STEP) -> tuple[Any, Any, Any]:
     if kind == "new":
         return (ManipulatorPlant(), ManipulatorObserver(params, PAPER_W, PAPER_S, h, alpha=2.0),
                 FasControlLaw(params, r=12.0))
-    if kind == "reference":
-        return (ReferencePlant(), ReferenceObserver(params, PAPER_W, PAPER_S, h, alpha=2.0),
-                ReferenceControlLaw(params, r=12.0))
+    if kind == "independent":  # ManipulatorPlant()'s defaults: Section 5, d2 the 2 Hz triangle of peak 2
+        return (TextbookPlant(params, 0.5, -0.2, PAPER_W, PAPER_S, (1.0, -1.0), BoundedDisturbance(),
+                              DEFAULT_MAX_SUBSTEP, 0.0),
+                GeneralObserver(params, PAPER_W, PAPER_S, h, alpha=2.0), EquationControlLaw(params, r=12.0))
     raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
 
 
