@@ -74,7 +74,76 @@ class RigState:
     round_trip: float
 
 
-class RigLink:
+class StepBookkeeping:
+    """What RigLink and rig_fmu.opcua_link.OpcUaLink keep alike: the step counts, the
+    degraded fraction, the end of a free-running step and the RigSilent message.
+
+    A link sets name, reply_timeout, dead_timeout, counters, tracker, state,
+    last_state_time and silent."""
+
+    name: str
+    reply_timeout: float
+    dead_timeout: float
+    counters: Counters
+    tracker: p.SequenceTracker
+    state: RigState | None
+    last_state_time: float
+    silent: bool
+
+    def _count_step(self, degraded: bool) -> None:
+        self.counters.steps += 1
+        if degraded:
+            self.counters.degraded_steps += 1
+
+    @property
+    def lost(self) -> int:
+        return self.tracker.lost
+
+    @property
+    def degraded_fraction(self) -> float:
+        c = self.counters
+        return c.degraded_steps / c.steps if c.steps else 0.0
+
+    def is_degraded(self, threshold: float) -> bool:
+        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+
+    def _end_free_step(self, state: RigState | None, now: float, t: float, applied: str, what: str) -> RigState:
+        """A free-running step ends with the newest usable state (state; its flags checked)
+        or, with none, the last one held, until nothing usable came for dead_timeout.
+        applied: what the watchdog message says about the commands ("; ..." or "")."""
+        if state is not None:
+            if state.flags & p.FLAG_WATCHDOG:
+                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
+                               f"{state.rig_time:.6g} s, t = {t:.6g} s{applied}; commands stopped arriving")
+            if state.flags & p.FLAG_STOPPED:
+                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, t = {t:.6g} s)")
+            self._count_step(degraded=False)
+            return state
+        age = now - self.last_state_time
+        if age > self.dead_timeout:
+            raise self._silent(now, self.last_state_time, t, what)
+        self.counters.held_steps += 1
+        self._count_step(degraded=age > self.reply_timeout)
+        return self.state
+
+    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
+        self.silent = True
+        extra = self._silence_details(now)
+        detail = f" ({'; '.join(extra)})" if extra else ""
+        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
+                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {self._last_seen(now)}{detail}")
+
+    def _last_seen(self, now: float) -> str:
+        state = self.state
+        return (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command "
+                f"{state.ack} applied, {now - self.last_state_time:.3g} s ago)")
+
+    def _silence_details(self, now: float) -> list[str]:
+        """What the transport adds to a RigSilent message."""
+        return []
+
+
+class RigLink(StepBookkeeping):
     """A UDP link to one rig at host:port, mode "lockstep" or "free"."""
 
     def __init__(self, host: str, port: int, mode: str, reply_timeout: float, dead_timeout: float,
@@ -235,16 +304,15 @@ class RigLink:
         self.counters.accepted += 1
         return state
 
-    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
-        self.silent = True
-        state = self.state
-        if state is not None:
-            last = (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command "
-                    f"{state.ack} applied, {now - self.last_state_time:.3g} s ago)")
-            if self.tracker.highest > state.sequence:
-                last += f", newest unusable {self.tracker.highest}"
-        else:
-            last = "no datagram seen"
+    def _last_seen(self, now: float) -> str:
+        if self.state is None:
+            return "no datagram seen"
+        last = super()._last_seen(now)
+        if self.tracker.highest > self.state.sequence:
+            last += f", newest unusable {self.tracker.highest}"
+        return last
+
+    def _silence_details(self, now: float) -> list[str]:
         extra = []
         if self.refused:
             extra.append("ICMP port unreachable: nothing listens there")
@@ -256,9 +324,7 @@ class RigLink:
                                              if self._late_round_trip else ""))
         if c.rejected:
             extra.append(f"{c.rejected} rejected ({self.rejects.reasons[0]})")
-        detail = f" ({'; '.join(extra)})" if extra else ""
-        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
-                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {last}{detail}")
+        return extra
 
     # -- protocol -------------------------------------------------------------------------------
     def configure(self, values: dict, start_time: float) -> RigState:
@@ -343,41 +409,9 @@ class RigLink:
                 self.counters.retransmissions += 1
                 resend = now + self.reply_timeout
             self._wait(min(resend, self.last_state_time + self.dead_timeout))
-        now = self.clock()
-        if newest is not None:
-            state = self._accept(*newest)
-            if state.flags & p.FLAG_WATCHDOG:
-                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
-                               f"{state.rig_time:.6g} s, t = {t:.6g} s; last command it applied "
-                               f"{state.ack} of {self.command_sequence}; commands stopped arriving")
-            if state.flags & p.FLAG_STOPPED:
-                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, "
-                               f"t = {t:.6g} s)")
-            self._count_step(degraded=False)
-            return state
-        age = now - self.last_state_time
-        if age > self.dead_timeout:
-            raise self._silent(now, self.last_state_time, t, "STATE")
-        self.counters.held_steps += 1
-        self._count_step(degraded=age > self.reply_timeout)
-        return self.state
-
-    def _count_step(self, degraded: bool) -> None:
-        self.counters.steps += 1
-        if degraded:
-            self.counters.degraded_steps += 1
-
-    @property
-    def lost(self) -> int:
-        return self.tracker.lost
-
-    @property
-    def degraded_fraction(self) -> float:
-        c = self.counters
-        return c.degraded_steps / c.steps if c.steps else 0.0
-
-    def is_degraded(self, threshold: float) -> bool:
-        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+        state = self._accept(*newest) if newest is not None else None
+        return self._end_free_step(state, self.clock(), t, f"; last command it applied "
+                                   f"{state.ack if state else 0} of {self.command_sequence}", "STATE")
 
     def stop(self, wait: float) -> bool:
         """Send STOP (the rig zeroes the torque); wait up to `wait` s for STOP_ACK,

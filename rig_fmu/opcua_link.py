@@ -28,7 +28,7 @@ from typing import Any
 
 from rig_fmu import opcua_nodes as nm
 from rig_fmu import protocol as p
-from rig_fmu.link import MIN_STEPS_FOR_DEGRADED, Counters, RigError, RigFault, RigSilent, RigState
+from rig_fmu.link import Counters, RigError, RigFault, RigSilent, RigState, StepBookkeeping
 from rig_fmu.opcua_session import (
     SECURITY_MODES,
     Connection,
@@ -46,7 +46,7 @@ from rig_fmu.opcua_session import (
 STOP_SEND_WAIT = 0.05      # stop(wait=0): the Stop call leaves, its answer is not awaited
 
 
-class OpcUaLink:
+class OpcUaLink(StepBookkeeping):
     """An OPC UA link to one rig at endpoint, mode "lockstep" or "free"."""
 
     def __init__(self, endpoint: str, mode: str, reply_timeout: float, dead_timeout: float, node_map: nm.NodeMap,
@@ -321,23 +321,11 @@ class OpcUaLink:
                 break
             self.loop.poll(min(1e-3, self.reply_timeout))
         now = self.clock()
+        state = None
         if newest is not None:
             values, arrival = newest
-            state = self._state_from_array(values, self._write_round_trip)
-            self._accept(state, arrival)
-            if state.flags & p.FLAG_WATCHDOG:
-                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
-                               f"{state.rig_time:.6g} s, t = {t:.6g} s; commands stopped arriving")
-            if state.flags & p.FLAG_STOPPED:
-                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, t = {t:.6g} s)")
-            self._count_step(degraded=False)
-            return state
-        age = now - self.last_state_time
-        if age > self.dead_timeout:
-            raise self._silent(now, self.last_state_time, t, "state")
-        self.counters.held_steps += 1
-        self._count_step(degraded=age > self.reply_timeout)
-        return self.state
+            state = self._accept(self._state_from_array(values, self._write_round_trip), arrival)
+        return self._end_free_step(state, now, t, "", "state")
 
     def _take_newest(self, newest: tuple | None) -> tuple | None:
         """Classify every state that arrived; the newest usable one (values, arrival)."""
@@ -364,36 +352,15 @@ class OpcUaLink:
         self._reconnect(self.clock(), t)
         self.counters.retransmissions += 1
 
-    # -- bookkeeping, as RigLink's ----------------------------------------------------------------
-    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
-        self.silent = True
-        state = self.state
-        last = (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command {state.ack} "
-                f"applied, {now - self.last_state_time:.3g} s ago)") if state is not None else "no state seen"
-        extra = []
-        if self.counters.late:
-            extra.append(f"{self.counters.late} late" + (f", transit {self._late_transit:.3g} s more than the "
-                                                         f"fastest > reply_timeout" if self._late_transit else ""))
-        detail = f" ({'; '.join(extra)})" if extra else ""
-        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
-                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {last}{detail}")
+    # -- what a RigSilent message says (StepBookkeeping) -------------------------------------------
+    def _last_seen(self, now: float) -> str:
+        return super()._last_seen(now) if self.state is not None else "no state seen"
 
-    def _count_step(self, degraded: bool) -> None:
-        self.counters.steps += 1
-        if degraded:
-            self.counters.degraded_steps += 1
-
-    @property
-    def lost(self) -> int:
-        return self.tracker.lost
-
-    @property
-    def degraded_fraction(self) -> float:
-        c = self.counters
-        return c.degraded_steps / c.steps if c.steps else 0.0
-
-    def is_degraded(self, threshold: float) -> bool:
-        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+    def _silence_details(self, now: float) -> list[str]:
+        if not self.counters.late:
+            return []
+        return [f"{self.counters.late} late" + (f", transit {self._late_transit:.3g} s more than the fastest > "
+                                                "reply_timeout" if self._late_transit else "")]
 
     def stop(self, wait: float) -> bool:
         """Call Stop (or write u = 0 without one): the rig zeroes the torque. Waits up to
