@@ -33,20 +33,12 @@ import time
 from typing import Any, TextIO
 
 from fascdf.errors import UserError
-from fascdf.tools.rig_emulator.options import (
-    ARMED,
-    DEFAULT_CONFIG,
-    EXIT_DIED,
-    IDLE,
-    MAX_CATCH_UP_TICKS,
-    RUNNING,
-    EmulatorOptions,
-    build_plant,
-)
+from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG, EXIT_DIED, EmulatorOptions, build_plant
+from fascdf.tools.rig_emulator.session import ARMED, IDLE, RUNNING, RigSession, describe_config
 from rig_fmu import protocol as p
 
 
-class RigEmulator:
+class RigEmulator(RigSession):
     """One emulated rig on a UDP socket. serve() runs until killed, --once, or --die-after."""
 
     def __init__(self, options: EmulatorOptions, out: TextIO | None = None) -> None:
@@ -58,23 +50,13 @@ class RigEmulator:
         self.sock: socket.socket | None = None
         self.port = options.port
         self.publish_every = max(1, round(options.publish_period / options.tick))
-        # session
-        self.state = IDLE
+        # session (the cached reply, lockstep: (sim_time, payload))
+        self._reset_session()
         self.host_addr: tuple | None = None
         self.config_sequence = -1
         self.config_ack: tuple | None = None
-        self.plant = None
-        self.u = 0.0
-        self.tripped = False
-        self.last_applied = 0
-        self.last_command_rx = 0.0
         self.last_command_send_time = 0.0
-        self.cached: tuple[float, list[float]] | None = None   # lockstep: (sim_time, payload) of the last reply
-        self.origin = 0.0
-        self.tick_index = 0
         self.next_publish = 0
-        self.start_time = 0.0
-        self.rig_sequence = 0
         # faults
         self.first_config_time: float | None = None
         self.frozen = False
@@ -86,9 +68,6 @@ class RigEmulator:
                           reordered=0, repeated_commands=0, stale_commands=0, watchdog_trips=0, stops=0)
 
     # -- output ---------------------------------------------------------------------------------
-    def log(self, message: str) -> None:
-        print(f"rig-emulator: {message}", file=self.out, flush=True)
-
     def warm_up(self) -> None:
         """Import and exercise the plant core once, so the first CONFIG and STEP answer at once."""
         plant = build_plant(p.config_values(p.config_payload(DEFAULT_CONFIG)), self.options.tick)
@@ -121,14 +100,6 @@ class RigEmulator:
     def _state_payload(self, dwell: float) -> list[float]:
         plant = self.plant
         return [plant.y, plant.y_dot, plant.d1, plant.d2_at(plant.time), self.u, dwell]
-
-    def _flags(self) -> int:
-        flags = p.FLAG_FREE if self.options.mode == "free" else 0
-        if self.tripped:
-            flags |= p.FLAG_WATCHDOG
-        if self.state == IDLE:
-            flags |= p.FLAG_STOPPED
-        return flags
 
     def _send(self, kind: int, flags: int, ack: int, echo_time: float, sim_time: float,
               payload: list[float], addr: tuple) -> None:
@@ -230,32 +201,23 @@ class RigEmulator:
             return
         if self.host_addr is not None and addr != self.host_addr and self.state != IDLE:
             self.log(f"new host {addr[0]}:{addr[1]} takes over from {self.host_addr[0]}:{self.host_addr[1]}")
-        if self.first_config_time is None:
-            self.first_config_time = now
         self.host_addr, self.config_sequence = addr, datagram.sequence
-        self.plant, self.u, self.tripped, self.cached = plant, 0.0, False, None
-        self.last_applied = datagram.sequence
-        self.start_time = values["start_time"]
-        self.state = ARMED
+        self._arm(plant, values, datagram.sequence, now)
         payload = self._state_payload(0.0)
         payload[p.P_TICK] = self.options.tick
         self.config_ack = (plant.time, payload, self._flags())
-        self.log(f"CONFIG from {addr[0]}:{addr[1]}: y0 {values['y0']:g}, y_dot0 {values['y_dot0']:g}, d2 "
-                 f"{values['d2_shape']} {values['d2_amplitude']:g} @ {values['d2_frequency']:g} Hz, start "
-                 f"{self.start_time:g} s; armed")
+        self.log(f"CONFIG from {addr[0]}:{addr[1]}: {describe_config(values)}; armed")
         self._send(p.CONFIG_ACK, self._flags(), datagram.sequence, datagram.send_time, plant.time, payload, addr)
 
-    def _not_running(self, datagram: p.Datagram, addr: tuple) -> bool:
-        if self.state == IDLE or addr != self.host_addr:
+    def _refused(self, datagram: p.Datagram, addr: tuple, mode: str) -> bool:
+        """A STEP or COMMAND for the other mode, with nothing configured or from another host: rejected."""
+        if self.options.mode != mode or self.state == IDLE or addr != self.host_addr:
             self._reply_rejected(datagram, addr, p.STATE)
             return True
         return False
 
     def _step(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
-        if self.options.mode != "lockstep":
-            self._reply_rejected(datagram, addr, p.STATE)
-            return
-        if self._not_running(datagram, addr):
+        if self._refused(datagram, addr, "lockstep"):
             return
         if datagram.sequence == self.last_applied and self.cached is not None:
             self.stats["repeated_commands"] += 1          # the host missed our reply: send it again
@@ -268,9 +230,7 @@ class RigEmulator:
             self.stats["stale_commands"] += 1
             return
         u, h = datagram.payload[p.P_U], datagram.payload[p.P_H]
-        if self.tripped:
-            self.tripped = False
-            self.log(f"watchdog cleared by STEP {datagram.sequence}")
+        self._clear_watchdog(f"STEP {datagram.sequence}")
         try:
             self.plant.advance(datagram.sim_time, h, u)
         except ValueError as error:
@@ -287,18 +247,12 @@ class RigEmulator:
         self._send(p.STATE, self._flags(), datagram.sequence, datagram.send_time, self.plant.time, payload, addr)
 
     def _command(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
-        if self.options.mode != "free":
-            self._reply_rejected(datagram, addr, p.STATE)
-            return
-        if self._not_running(datagram, addr):
+        if self._refused(datagram, addr, "free"):
             return
         if self.state == ARMED:
-            self.state = RUNNING
-            self.origin = now
-            self.tick_index = 0
             self.next_publish = 0
             self.last_command_rx = now
-            self.log(f"running free at rig time {self.plant.time:g} s")
+            self._start_free(now)
         if datagram.sequence <= self.last_applied:
             self.stats["stale_commands"] += 1
             return
@@ -311,9 +265,7 @@ class RigEmulator:
     def _stop(self, datagram: p.Datagram, addr: tuple, now: float) -> None:
         sim_time = self.plant.time if self.plant is not None else 0.0
         if addr == self.host_addr and self.state != IDLE:
-            self.u = 0.0
-            self.state = IDLE
-            self.stats["stops"] += 1
+            self._go_idle()
             self.log(f"STOP from {addr[0]}:{addr[1]} (sequence {datagram.sequence}) at rig time {sim_time:.6g} s: "
                      f"torque zeroed, idle")
         payload = self._state_payload(0.0) if self.plant is not None else []
@@ -324,26 +276,16 @@ class RigEmulator:
 
     # -- the free-running clock, the watchdog, the injected deaths ---------------------------------------
     def _advance_to(self, now: float) -> None:
-        tick = self.options.tick
-        due = int((now - self.origin) / tick)
-        n = min(due - self.tick_index, MAX_CATCH_UP_TICKS)
-        plant, u, start, i = self.plant, self.u, self.start_time, self.tick_index
-        for _ in range(max(0, n)):
-            plant.advance(start + i * tick, tick, u)
-            i += 1
-        self.tick_index = i
+        """The ticks up to now (RigSession), and a STATE every publish period."""
+        super()._advance_to(now)
+        i, plant = self.tick_index, self.plant
         if i >= self.next_publish:
             self.next_publish = (i // self.publish_every + 1) * self.publish_every
             self._send(p.STATE, self._flags(), self.last_applied, self.last_command_send_time, plant.time,
                        self._state_payload(self.clock() - self.last_command_rx), self.host_addr)
 
     def _watchdog(self, now: float) -> None:
-        if self.state == RUNNING and not self.tripped and now - self.last_command_rx > self.options.watchdog:
-            self.tripped = True
-            self.u = 0.0
-            self.stats["watchdog_trips"] += 1
-            self.log(f"watchdog: no command for {now - self.last_command_rx:.3g} s at rig time "
-                     f"{self.plant.time:.6g} s (last command {self.last_applied}): torque zeroed, fault reported")
+        self._check_watchdog(now, f" (last command {self.last_applied})")
 
     def _fault_due(self, now: float) -> str | None:
         o = self.options

@@ -40,16 +40,8 @@ from fascdf.tools.rig_emulator.opcua_security import (
     advertise_tokens,
     apply_security,
 )
-from fascdf.tools.rig_emulator.options import (
-    ARMED,
-    DEFAULT_CONFIG,
-    EXIT_DIED,
-    IDLE,
-    MAX_CATCH_UP_TICKS,
-    RUNNING,
-    EmulatorOptions,
-    build_plant,
-)
+from fascdf.tools.rig_emulator.options import DEFAULT_CONFIG, EXIT_DIED, EmulatorOptions, build_plant
+from fascdf.tools.rig_emulator.session import ARMED, IDLE, RUNNING, RigSession, describe_config
 from rig_fmu import opcua_nodes as nm
 from rig_fmu import protocol as p
 
@@ -78,7 +70,7 @@ class _OneLine(logging.Handler):
         self._log(f"asyncua {record.levelname.lower()}: {message.splitlines()[0][:200]}")
 
 
-class OpcUaRigEmulator:
+class OpcUaRigEmulator(RigSession):
     """One emulated rig behind an OPC UA server. serve() runs until killed, --once or --die-after."""
 
     def __init__(self, options: EmulatorOptions, security: SecurityOptions, restart_after: float | None = None,
@@ -109,34 +101,9 @@ class OpcUaRigEmulator:
         self.frozen = False
         self.running = True
         self.code = 0
-        self._reset()
-
-    def _reset(self) -> None:
-        """A rig that has just started: nothing configured."""
-        self.state = IDLE
-        self.plant = None
-        self.u = 0.0
-        self.tripped = False
-        self.last_applied = 0
-        self.cached: list[float] | None = None
-        self.rig_sequence = 0
-        self.last_command_rx = 0.0
-        self.origin = 0.0
-        self.tick_index = 0
-        self.start_time = 0.0
-
-    def log(self, message: str) -> None:
-        print(f"rig-emulator: {message}", file=self.out, flush=True)
+        self._reset_session()   # the cached reply, lockstep: its state array
 
     # -- the state ------------------------------------------------------------------------------
-    def _flags(self) -> int:
-        flags = p.FLAG_FREE if self.options.mode == "free" else 0
-        if self.tripped:
-            flags |= p.FLAG_WATCHDOG
-        if self.state == IDLE:
-            flags |= p.FLAG_STOPPED
-        return flags
-
     def _state_array(self, dwell: float) -> list[float]:
         plant = self.plant
         if plant is None:
@@ -212,14 +179,8 @@ class OpcUaRigEmulator:
             self.stats["refused"] += 1
             self.log(f"refused Configure: {error}")
             return ua.StatusCode(ua.StatusCodes.BadConfigurationError)
-        if self.first_config_time is None:
-            self.first_config_time = self.clock()
-        self.plant, self.u, self.tripped, self.cached = plant, 0.0, False, None
-        self.last_applied = 0
-        self.start_time = values["start_time"]
-        self.state = ARMED
-        self.log(f"Configure: y0 {values['y0']:g}, y_dot0 {values['y_dot0']:g}, d2 {values['d2_shape']} "
-                 f"{values['d2_amplitude']:g} @ {values['d2_frequency']:g} Hz, start {self.start_time:g} s; armed")
+        self._arm(plant, values, 0, self.clock())
+        self.log(f"Configure: {describe_config(values)}; armed")
         state = self._state_array(0.0)
         await self._write_variables(state)
         return [ua.Variant(state, ua.VariantType.Double), ua.Variant(self.options.tick, ua.VariantType.Double)]
@@ -248,9 +209,7 @@ class OpcUaRigEmulator:
             self.stats["refused"] += 1
             self.log(f"refused Step {k}: older than the last one applied ({self.last_applied})")
             return ua.StatusCode(ua.StatusCodes.BadSequenceNumberInvalid)
-        if self.tripped:
-            self.tripped = False
-            self.log(f"watchdog cleared by Step {k}")
+        self._clear_watchdog(f"Step {k}")
         try:
             self.plant.advance(float(t.Value), float(h.Value), float(u.Value))
         except ValueError as error:
@@ -276,9 +235,7 @@ class OpcUaRigEmulator:
         if self.frozen:
             await self._frozen("Stop")
         if self.state != IDLE:
-            self.u = 0.0
-            self.state = IDLE
-            self.stats["stops"] += 1
+            self._go_idle()
             at = self.plant.time if self.plant is not None else 0.0
             self.log(f"Stop at rig time {at:.6g} s: torque zeroed, idle")
         state = self._state_array(0.0)
@@ -297,10 +254,7 @@ class OpcUaRigEmulator:
             return
         now = self.clock()
         if self.state == ARMED:
-            self.state = RUNNING
-            self.origin = now
-            self.tick_index = 0
-            self.log(f"running free at rig time {self.plant.time:g} s")
+            self._start_free(now)
         self.last_command_rx = now
         self.last_applied += 1        # free-running: the commands (writes of u) received so far
         if not self.tripped:
@@ -397,24 +351,11 @@ class OpcUaRigEmulator:
                         self.rig_sequence += 1
                         await self._write_variables(self._state_array(self.clock() - self.last_command_rx))
                         self.stats["published"] += 1
-                if not self.tripped and o.mode == "free" and now - self.last_command_rx > o.watchdog:
-                    self.tripped = True
-                    self.u = 0.0
-                    self.stats["watchdog_trips"] += 1
-                    self.log(f"watchdog: no command for {now - self.last_command_rx:.3g} s at rig time "
-                             f"{self.plant.time:.6g} s: torque zeroed, fault reported")
+                if o.mode == "free":
+                    self._check_watchdog(now)
             wait = 0.05 if not (self.state == RUNNING and o.mode == "free") else \
                 max(0.0, min(next_publish - self.clock(), 0.05))
             await asyncio.sleep(wait)
-
-    def _advance_to(self, now: float) -> None:
-        tick = self.options.tick
-        due = int((now - self.origin) / tick)
-        plant, u, start, i = self.plant, self.u, self.start_time, self.tick_index
-        for _ in range(max(0, min(due - i, MAX_CATCH_UP_TICKS))):
-            plant.advance(start + i * tick, tick, u)
-            i += 1
-        self.tick_index = i
 
     async def _restart(self) -> None:
         """As a rig that reboots: the port closes and every connection drops at once (no
@@ -429,7 +370,7 @@ class OpcUaRigEmulator:
         for transport in list(old.iserver.asyncio_transports):
             transport.abort()
         self._old_servers.append(asyncio.ensure_future(self._stop_quietly(old)))
-        self._reset()
+        self._reset_session()
         await asyncio.sleep(RESTART_DOWNTIME)
         await self._start()
         self.log(f"restarted: listening on {self.options.host}:{self.port}, nothing configured")

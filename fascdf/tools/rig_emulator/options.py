@@ -10,8 +10,6 @@ from rig_fmu import protocol as p
 
 DEFAULT_PORT = 47800
 EXIT_DIED = 3      # exit code of an injected death (--die-after)
-IDLE, ARMED, RUNNING = "idle", "armed", "running"
-MAX_CATCH_UP_TICKS = 2000   # free-running: ticks integrated per loop pass at most
 
 
 @dataclass
