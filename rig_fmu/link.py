@@ -74,21 +74,26 @@ class RigState:
     round_trip: float
 
 
-class StepBookkeeping:
-    """What RigLink and rig_fmu.opcua_link.OpcUaLink keep alike: the step counts, the
-    degraded fraction, the end of a free-running step and the RigSilent message.
+class RigLinkBase:
+    """What RigLink and rig_fmu.opcua_link.OpcUaLink share: the mode, the timeouts, the counters
+    and the newest state; the step counts and the degraded fraction; the end of a free-running
+    step and the RigSilent message. Each link adds its transport's state and messages."""
 
-    A link sets name, reply_timeout, dead_timeout, counters, tracker, state,
-    last_state_time and silent."""
-
-    name: str
-    reply_timeout: float
-    dead_timeout: float
-    counters: Counters
-    tracker: p.SequenceTracker
-    state: RigState | None
-    last_state_time: float
-    silent: bool
+    def __init__(self, address: str, mode: str, reply_timeout: float, dead_timeout: float,
+                 clock: Callable[[], float]) -> None:
+        if mode not in p.MODES:
+            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
+        self.name = f"rig {address} ({mode})"
+        self.mode = mode
+        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
+        self.clock = clock
+        self.counters = Counters()
+        self.tracker = p.SequenceTracker()
+        self.state: RigState | None = None
+        self.command_sequence = 0        # sequence of the newest command
+        self.last_state_time = 0.0       # host clock when the newest state was accepted
+        self.configured = self.stopped = self.silent = False
+        self.tick = 0.0
 
     def _count_step(self, degraded: bool) -> None:
         self.counters.steps += 1
@@ -143,35 +148,19 @@ class StepBookkeeping:
         return []
 
 
-class RigLink(StepBookkeeping):
+class RigLink(RigLinkBase):
     """A UDP link to one rig at host:port, mode "lockstep" or "free"."""
 
     def __init__(self, host: str, port: int, mode: str, reply_timeout: float, dead_timeout: float,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if mode not in p.MODES:
-            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
-        self.host, self.port, self.mode = host, port, mode
-        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
-        self.clock = clock
-        self.counters = Counters()
+        super().__init__(f"{host}:{port}", mode, reply_timeout, dead_timeout, clock)
+        self.host, self.port = host, port
         self.rejects = p.RejectCounter()
-        self.tracker = p.SequenceTracker()
         self.sock: socket.socket | None = None
-        self.command_sequence = 0        # sequence of the newest host datagram
-        self.state: RigState | None = None
-        self.last_state_time = 0.0       # host clock when the newest state was accepted
         self.last_datagram_time = 0.0    # host clock of the newest datagram of any class
         self.refused = False             # an ICMP "port unreachable" came back
-        self.configured = False
-        self.stopped = False
-        self.silent = False
-        self.tick = 0.0
         self._late_round_trip = 0.0
         self._echo_time = 0.0            # send_time of the newest accepted rig datagram
-
-    @property
-    def name(self) -> str:
-        return f"rig {self.host}:{self.port} ({self.mode})"
 
     @property
     def is_open(self) -> bool:

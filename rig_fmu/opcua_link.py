@@ -28,7 +28,7 @@ from typing import Any
 
 from rig_fmu import opcua_nodes as nm
 from rig_fmu import protocol as p
-from rig_fmu.link import Counters, RigError, RigFault, RigSilent, RigState, StepBookkeeping
+from rig_fmu.link import RigError, RigFault, RigLinkBase, RigSilent, RigState
 from rig_fmu.opcua_session import (
     SECURITY_MODES,
     Connection,
@@ -46,34 +46,24 @@ from rig_fmu.opcua_session import (
 STOP_SEND_WAIT = 0.05      # stop(wait=0): the Stop call leaves, its answer is not awaited
 
 
-class OpcUaLink(StepBookkeeping):
+class OpcUaLink(RigLinkBase):
     """An OPC UA link to one rig at endpoint, mode "lockstep" or "free"."""
 
     def __init__(self, endpoint: str, mode: str, reply_timeout: float, dead_timeout: float, node_map: nm.NodeMap,
                  security: str = "none", certificates: str = "", username: str = "", password: str | None = None,
                  publishing_interval: float = 0.0, clock: Callable[[], float] = time.monotonic) -> None:
-        if mode not in p.MODES:
-            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
+        super().__init__(endpoint, mode, reply_timeout, dead_timeout, clock)
         if security not in SECURITY_MODES:
             raise ValueError(f"security must be one of {', '.join(SECURITY_MODES)}, got {security!r}")
-        self.endpoint, self.mode = endpoint, mode
-        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
+        self.endpoint = endpoint
         self.node_map, self.security, self.certificates = node_map, security, certificates
         self.settings = SessionSettings(self.name, endpoint, dead_timeout, node_map, security, certificates, username,
                                         password)
         self.publishing_interval = publishing_interval
         self._interval: float | None = None     # the subscription's, set by the first free step
-        self.clock = clock
-        self.counters = Counters()
-        self.tracker = p.SequenceTracker()
         self.loop: OpcUaLoop | None = None
         self.connection: Connection | None = None
         self.server_start_time: Any = None
-        self.state: RigState | None = None
-        self.command_sequence = 0
-        self.last_state_time = 0.0
-        self.configured = self.stopped = self.silent = False
-        self.tick = 0.0
         self.reconnections = 0
         # free-running: filled by the subscription callback, emptied by step_free
         self._inbox: collections.deque[tuple[tuple[float, ...], float, float]] = collections.deque()
@@ -86,10 +76,6 @@ class OpcUaLink(StepBookkeeping):
         self._late_transit = 0.0
         self._local_sequence = 0
         self._lost_connection = ""
-
-    @property
-    def name(self) -> str:
-        return f"rig {self.endpoint} ({self.mode})"
 
     @property
     def is_open(self) -> bool:
@@ -352,7 +338,7 @@ class OpcUaLink(StepBookkeeping):
         self._reconnect(self.clock(), t)
         self.counters.retransmissions += 1
 
-    # -- what a RigSilent message says (StepBookkeeping) -------------------------------------------
+    # -- what a RigSilent message says (RigLinkBase) -------------------------------------------
     def _last_seen(self, now: float) -> str:
         return super()._last_seen(now) if self.state is not None else "no state seen"
 
