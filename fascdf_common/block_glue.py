@@ -33,6 +33,7 @@ import re
 import uuid
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from enum import Enum
 from typing import Any, ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
@@ -82,11 +83,30 @@ def range_attributes(spec: VariableSpec) -> dict[str, str]:
             if value is not None}
 
 
-def choices_element(spec: VariableSpec) -> Element:
-    """`<Choices>a b c</Choices>`: the content of fascdf's annotation of a String parameter."""
-    element = Element("Choices")
-    element.text = " ".join(spec.choices or ())
-    return element
+def choices_annotations(spec: VariableSpec, fmi_version: int) -> Element:
+    """fascdf's annotation of a String parameter, the values it accepts: FMI 2
+    `<Annotations><Tool name="fascdf"><Choices>a b</Choices></Tool></Annotations>`, FMI 3
+    the same with `<Annotation type="fascdf">` for the Tool."""
+    annotations = Element("Annotations")
+    tool = SubElement(annotations, "Tool", name=ANNOTATION_TOOL) if fmi_version == 2 else \
+        SubElement(annotations, "Annotation", type=ANNOTATION_TOOL)
+    SubElement(tool, "Choices").text = " ".join(spec.choices or ())
+    return annotations
+
+
+def variable_options(spec: VariableSpec, causality: type[Enum], variability: type[Enum],
+                     initial: type[Enum]) -> dict[str, Any]:
+    """The keyword arguments of a spec's pythonfmu (FMI 2) or pythonfmu3 (FMI 3) variable, in
+    that version's enums: causality, description, variability (fixed for parameters,
+    continuous for other Reals, discrete for the rest) and initial = calculated for outputs
+    and calculated parameters."""
+    fixed = spec.causality in ("parameter", "calculatedParameter")
+    options: dict[str, Any] = dict(causality=causality[spec.causality], description=spec.description,
+                                   variability=variability["fixed" if fixed else "continuous" if spec.kind is float
+                                                           else "discrete"])
+    if spec.causality in ("output", "calculatedParameter"):
+        options["initial"] = initial["calculated"]
+    return options
 
 
 def array_names(base: str, shape: tuple[int, ...]) -> list[str]:
@@ -209,6 +229,24 @@ class BlockBehaviour(NativeStepMixin):
 
     def log_error(self, message: str) -> None:
         """Log `message` with status Error (each FMI version's glue defines it)."""
+        raise NotImplementedError
+
+    #: build_guid's namespace of the version: the GUID (FMI 2) / instantiationToken (FMI 3)
+    token_namespace: ClassVar[str] = "fascdf"
+
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        """pythonfmu's model description, reproducible (the GUID / token follows the bundled
+        sources, no generation date) and completed by the version (complete_description)."""
+        token = build_guid(self.token_namespace, self.modelName)
+        if token:
+            self.guid = token
+        root = super().to_xml({} if model_options is None else model_options)  # type: ignore[misc]
+        root.attrib.pop("generationDateAndTime", None)
+        self.complete_description(root)
+        return root
+
+    def complete_description(self, root: Element) -> None:
+        """Add what pythonfmu leaves out (each FMI version's glue defines it)."""
         raise NotImplementedError
 
     def _getter_for(self, name: str) -> Callable[[], Any]:

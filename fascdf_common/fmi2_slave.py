@@ -16,23 +16,16 @@ from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Integer, Real, ScalarVariable, String
 
 from fascdf_common.block_glue import (
-    ANNOTATION_TOOL,
     BlockBehaviour,
     VariableSpec,
-    build_guid,
-    choices_element,
+    choices_annotations,
     insert_after_cosimulation,
     model_structure,
     range_attributes,
     unit_definitions,
+    variable_options,
 )
 
-_CAUSALITY = {
-    "parameter": Fmi2Causality.parameter,
-    "calculatedParameter": Fmi2Causality.calculatedParameter,
-    "input": Fmi2Causality.input,
-    "output": Fmi2Causality.output,
-}
 #: DefaultExperiment of the paper's simulation (Section 5.1).
 PAPER_EXPERIMENT = {"start_time": 0.0, "stop_time": 30.0, "step_size": 1e-4}
 
@@ -57,15 +50,7 @@ class BlockSlave(BlockBehaviour, Fmi2Slave):
             raise ValueError(f"variable {spec.name} declared twice")
         self.specs[spec.name] = spec
         self.values[spec.name] = spec.start
-        options: dict[str, Any] = dict(causality=_CAUSALITY[spec.causality], description=spec.description)
-        if spec.causality in ("parameter", "calculatedParameter"):
-            options["variability"] = Fmi2Variability.fixed
-        elif spec.kind is float:
-            options["variability"] = Fmi2Variability.continuous
-        else:
-            options["variability"] = Fmi2Variability.discrete
-        if spec.causality in ("output", "calculatedParameter"):
-            options["initial"] = Fmi2Initial.calculated
+        options = variable_options(spec, Fmi2Causality, Fmi2Variability, Fmi2Initial)
         setter = self._setter_for(spec.name) if spec.causality in ("parameter", "input") else None
         variable_class = {float: Real, int: Integer, str: String}[spec.kind]
         variable: ScalarVariable = variable_class(spec.name, getter=self._getter_for(spec.name), setter=setter,
@@ -109,16 +94,9 @@ class BlockSlave(BlockBehaviour, Fmi2Slave):
             store[name] = value
 
     # -- model description ------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
-        # Reproducible builds: the GUID follows the bundled sources, the generation date is omitted.
-        guid = build_guid("fascdf", self.modelName)
-        if guid:
-            self.guid = guid
-        root = super().to_xml({} if model_options is None else model_options)
-        root.attrib.pop("generationDateAndTime", None)
+    def complete_description(self, root: Element) -> None:
         self._add_declarations(root)
         self._write_model_structure(root)
-        return root
 
     def _add_declarations(self, root: Element) -> None:
         """Units, min/max and choices: <Real start=".." unit=".." min=".." max=".."/>, and
@@ -134,8 +112,7 @@ class BlockSlave(BlockBehaviour, Fmi2Slave):
             for key, value in range_attributes(spec).items():
                 type_element.set(key, value)
             if spec.choices:
-                tool = SubElement(SubElement(scalar, "Annotations"), "Tool", name=ANNOTATION_TOOL)
-                tool.append(choices_element(spec))
+                scalar.append(choices_annotations(spec, 2))
 
     def _write_model_structure(self, root: Element) -> None:
         index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}  # 1-based, ModelVariables order

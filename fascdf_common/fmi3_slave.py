@@ -39,25 +39,18 @@ from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Status, Fmi3Variabi
 from pythonfmu3.variables import Boolean, Dimension, Float64, Int32, ModelVariable, String
 
 from fascdf_common.block_glue import (
-    ANNOTATION_TOOL,
     BlockBehaviour,
     VariableSpec,
     array_names,
-    build_guid,
-    choices_element,
+    choices_annotations,
     insert_after_cosimulation,
     model_structure,
     range_attributes,
     unit_definitions,
+    variable_options,
 )
 from fascdf_common.fmi2_slave import PAPER_EXPERIMENT, BlockSlave
 
-_CAUSALITY = {
-    "parameter": Fmi3Causality.parameter,
-    "calculatedParameter": Fmi3Causality.calculatedParameter,
-    "input": Fmi3Causality.input,
-    "output": Fmi3Causality.output,
-}
 _ELEMENT = re.compile(r"^([A-Za-z_]\w*)\[(\d+(?:,\d+)*)\]$")
 _TIME = "time"
 _OK = Fmi3StepResult()
@@ -158,16 +151,7 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
     # -- declaration ------------------------------------------------------------------
     @staticmethod
     def _options(spec: VariableSpec) -> dict[str, Any]:
-        options: dict[str, Any] = dict(causality=_CAUSALITY[spec.causality], description=spec.description)
-        if spec.causality in ("parameter", "calculatedParameter"):
-            options["variability"] = Fmi3Variability.fixed
-        elif spec.kind is float:
-            options["variability"] = Fmi3Variability.continuous
-        else:
-            options["variability"] = Fmi3Variability.discrete
-        if spec.causality in ("output", "calculatedParameter"):
-            options["initial"] = Fmi3Initial.calculated
-        return options
+        return variable_options(spec, Fmi3Causality, Fmi3Variability, Fmi3Initial)
 
     def _register(self, variable: ModelVariable, settable: bool) -> None:
         self.register_variable(variable, nested=False)
@@ -294,18 +278,13 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
         self.log(message, Fmi3Status.error)
 
     # -- model description ------------------------------------------------------------------
-    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
-        # Reproducible builds: the token follows the bundled sources, the generation date is omitted.
-        token = build_guid("fascdf-fmi3", self.modelName)
-        if token:
-            self.guid = token
-        root = super().to_xml({} if model_options is None else model_options)
-        root.attrib.pop("generationDateAndTime", None)
+    token_namespace = "fascdf-fmi3"
+
+    def complete_description(self, root: Element) -> None:
         self._exact_float_starts(root)
         self._add_units(root)
         self._add_ranges_and_choices(root)
         self._write_model_structure(root)
-        return root
 
     def _exact_float_starts(self, root: Element) -> None:
         """Float64 start values in the shortest form that reads back to the same double
@@ -333,9 +312,7 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
             for key, value in range_attributes(spec).items():
                 element.set(key, value)
             if spec.choices:
-                annotations = Element("Annotations")
-                SubElement(annotations, "Annotation", type=ANNOTATION_TOOL).append(choices_element(spec))
-                element.insert(0, annotations)
+                element.insert(0, choices_annotations(spec, 3))
 
     def _write_model_structure(self, root: Element) -> None:
         vr_of: dict[str, int] = {}   # every value key (scalar name or array element) -> value reference
