@@ -46,10 +46,6 @@ class FasController(BlockSlave):
 
     def init_state(self) -> None:
         self.law: FasControlLaw | None = None
-        self.start_time = 0.0
-
-    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        self.start_time = start_time
 
     def configure(self) -> None:
         reference = Reference(self.real("ref_amplitude"), self.real("ref_omega"))

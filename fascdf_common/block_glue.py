@@ -263,9 +263,14 @@ class BlockBehaviour(NativeStepMixin):
         return setter
 
     # -- lifecycle hooks for blocks ---------------------------------------------------------
+    #: the experiment's start time (fmi2SetupExperiment; FMI 3: see fmi3_slave), which the
+    #: blocks start their numerics at
+    start_time: float = 0.0
+
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
-        """The experiment's start (and stop) time; blocks that need them override this."""
+        """Keep the experiment's start time."""
+        self.start_time = start_time
 
     def configure(self) -> None:
         """Validate parameters and build the numerical core; raise ParameterError."""

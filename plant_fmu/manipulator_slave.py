@@ -37,10 +37,6 @@ class Manipulator(BlockSlave):
 
     def init_state(self) -> None:
         self.plant: ManipulatorPlant | None = None
-        self.start_time = 0.0
-
-    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        self.start_time = start_time
 
     def configure(self) -> None:
         q = read_disturbance_order(self)

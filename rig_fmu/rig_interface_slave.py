@@ -125,13 +125,9 @@ class RigInterface(BlockSlave):
     def init_state(self) -> None:
         self.link: Any = None      # RigLink or OpcUaLink: the same interface
         self.node_map: opcua_nodes.NodeMap | None = None
-        self.start_time = 0.0
         self.pending_error: str | None = None
         self.warned_degraded = False
         self.failed = False
-
-    def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
-        self.start_time = start_time
 
     def on_initialization_input(self) -> None:
         # Until the rig answers, the outputs follow the parameters (as the plant's do).
