@@ -120,7 +120,7 @@ OUTPUTS = [f"o{k}" for k in range(1, 9)]
 
 
 class BenchNull(BlockSlave):
-    """A block that does nothing: its doStep measures the cost of the FMI call alone."""
+    """A block that does nothing: its calls cost what the FMI layer costs."""
 
     output_dependencies = {name: () for name in OUTPUTS}
 
@@ -134,8 +134,9 @@ class BenchNull(BlockSlave):
 '''
 
 
-def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
-    """A do-nothing pythonfmu FMU with our glue (3 inputs, 8 outputs); returns (fmu, script)."""
+def build_trivial_fmu(work: Path, runtime: str | None = None) -> tuple[Path, Path]:
+    """work/BenchNull.fmu, a do-nothing pythonfmu FMU with our glue (3 inputs, 8 outputs), with
+    the native library of `runtime` (default: fascdf build's); returns (fmu, script)."""
     from pythonfmu.builder import FmuBuilder
 
     from fascdf.files import atomic_write
@@ -149,6 +150,6 @@ def build_trivial_fmu(work: Path) -> tuple[Path, Path]:
     script.write_text(TRIVIAL_SLAVE)
     fmu = Path(FmuBuilder.build_FMU(script, dest=work, project_files=[COMMON_PACKAGE]))
     sys.modules.pop("bench_null_slave", None)
-    # the binary the blocks carry (fascdf build's default), so "FMI call overhead" is what they pay
-    atomic_write(fmu, zip_bytes(put_runtime(archive_entries(fmu), 2, DEFAULT_RUNTIME)))
+    # by default the binary the blocks carry (fascdf build's), so "FMI call overhead" is what they pay
+    atomic_write(fmu, zip_bytes(put_runtime(archive_entries(fmu), 2, runtime or DEFAULT_RUNTIME)))
     return fmu, script

@@ -108,15 +108,8 @@ def child_profile_python(args: argparse.Namespace) -> dict[str, Any]:
             pass
 
     def slave_loop(name: str, values: list[list[float]]) -> Callable[[], None]:
-        def run() -> None:
-            slave = holder["slaves"][name]
-            in_names, out_names = order[name]
-            store, do_step = slave.values, slave.do_step
-            for t, v in zip(ts, values):
-                for key, value in zip(in_names, v):
-                    store[key] = value
-                do_step(t, h)
-                [store[key] for key in out_names]
+        def run() -> None:  # the fresh slave of each timed pass
+            _python_round_trips(holder["slaves"][name], *order[name], ts, values, h)()
         return run
 
     loop_s = _timed(empty_slave)

@@ -54,44 +54,17 @@ SIZES = {"Manipulator": (1, 4), "CdfObserver": (2, 8), "FasController": (3, 5)}
 STEP = 1e-4
 PASSES = 5
 
-NULL_SLAVE = '''
-from fascdf_common.block_glue import VariableSpec
-from fascdf_common.fmi2_slave import BlockSlave
-
-INPUTS = [f"i{k}" for k in range(1, 4)]
-OUTPUTS = [f"o{k}" for k in range(1, 9)]
-
-
-class BenchNull(BlockSlave):
-    """A block that does nothing: its calls cost what the FMI layer costs."""
-
-    output_dependencies = {name: () for name in OUTPUTS}
-
-    @classmethod
-    def variables(cls):
-        return [*(VariableSpec(n, "input", 0.0, "input") for n in INPUTS),
-                *(VariableSpec(n, "output", 0.0, "output") for n in OUTPUTS)]
-
-    def do_step(self, current_time, step_size):
-        return True
-'''
-
-
 def build(work: Path) -> dict[str, dict[str, Path]]:
     """runtime -> FMU name -> path (BenchNull and the three blocks), plus "c" -> ManipulatorC."""
-    from pythonfmu.builder import FmuBuilder
+    from bench_build import build_trivial_fmu
 
     from fascdf.tools.build.archive import archive_entries, zip_bytes
     from fascdf.tools.build.blocks import BLOCKS as SOURCES
-    from fascdf.tools.build.blocks import COMMON_PACKAGE
     from fascdf.tools.build.compiled import build_c_plant
     from fascdf.tools.build.pythonfmu2 import build_block
     from fascdf.tools.build.runtime import put_runtime
 
-    script = work / "null" / "bench_null_slave.py"
-    script.parent.mkdir(parents=True)
-    script.write_text(NULL_SLAVE)
-    null = Path(FmuBuilder.build_FMU(script, dest=work / "null", project_files=[COMMON_PACKAGE]))
+    null, _ = build_trivial_fmu(work / "null", "pythonfmu")   # as pythonfmu builds it; each runtime put in below
     fmus: dict[str, dict[str, Path]] = {}
     for runtime in RUNTIMES:
         folder = work / runtime
