@@ -12,6 +12,7 @@ The error figures have a second panel with the last 5 s, where the residual sets
 """
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -29,18 +30,17 @@ PAIRS = {
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     from fascdf.sim.figures import PlottedRun, write_figures
+    from fascdf.sim.locations import FMU_DIR_VARIABLE
     from fascdf.sim.master import run_system
     from fascdf.sim.scenario import load_scenario
     from fascdf.sim.system import assemble
     from fascdf.tools.build.pythonfmu2 import build_all
 
+    folder = ROOT / "scenarios"
     with tempfile.TemporaryDirectory(prefix="fascdf_figures_") as work:
         fmu_dir = Path(work) / "fmus"
         build_all(fmu_dir)
-        folder = Path(work) / "scenarios"
-        folder.mkdir()
-        for source in (ROOT / "scenarios").glob("paper_*.toml"):
-            (folder / source.name).write_text(source.read_text().replace('"{fmus}/', f'"{fmu_dir.as_posix()}/'))
+        os.environ[FMU_DIR_VARIABLE] = str(fmu_dir)  # the scenarios' {fmus}/ (fascdf.sim.locations)
         for prefix, pair in PAIRS.items():
             runs, specs = [], None
             for name, label in pair:

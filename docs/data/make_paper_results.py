@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import os
 import platform
 import sys
 import tempfile
@@ -52,6 +53,7 @@ def window_rms(times: np.ndarray, values: np.ndarray, start: float, stop: float)
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     from fascdf.files import atomic_write
+    from fascdf.sim.locations import FMU_DIR_VARIABLE
     from fascdf.sim.master import run_system
     from fascdf.sim.results import compute_indexes
     from fascdf.sim.scenario import load_scenario
@@ -65,14 +67,11 @@ def main() -> int:
                      **{name: version(name) for name in ("fascdf", "fmpy", "pythonfmu", "numpy", "scipy")}},
         "scenarios": {}, "alpha_tails": {}, "r_tails": {},
     }
+    folder = ROOT / "scenarios"
     with tempfile.TemporaryDirectory(prefix="fascdf_paper_results_") as work:
         fmu_dir = Path(work) / "fmus"
         build_all(fmu_dir)
-        folder = Path(work) / "scenarios"
-        folder.mkdir()
-        for source in (ROOT / "scenarios").glob("paper_*.toml"):
-            text = source.read_text().replace('"{fmus}/', f'"{fmu_dir.as_posix()}/')
-            (folder / source.name).write_text(text)
+        os.environ[FMU_DIR_VARIABLE] = str(fmu_dir)  # the scenarios' {fmus}/ (fascdf.sim.locations)
 
         def run(name: str, overrides: dict[str, str] | None = None):
             system = assemble(load_scenario(folder / f"{name}.toml"), overrides or {})
