@@ -59,19 +59,12 @@ def triangle_reference(t: float, amplitude: float = 2.0, frequency: float = 2.0)
 
 
 def build_F_C_E(m: int, W: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """F of (18), C = [1, 0..0] and E = e_m of (19), written out independently."""
+    """F of (18) from its blocks [[shift, e_m S], [0, W]], C = e_1^T and E = e_m of (19)."""
     q = W.shape[0]
     n = m + q
-    F = np.zeros((n, n))
-    if m > 1:
-        F[: m - 1, 1:m] = np.eye(m - 1)
-    F[m - 1, m:] = S
-    F[m:, m:] = W
-    C = np.zeros((1, n))
-    C[0, 0] = 1.0
-    E = np.zeros(n)
-    E[m - 1] = 1.0
-    return F, C, E
+    e_m = np.eye(m)[m - 1]
+    F = np.block([[np.eye(m, k=1), np.outer(e_m, S)], [np.zeros((q, m)), W]])
+    return F, np.eye(1, n), np.eye(n)[m - 1]
 
 
 def gain_by_coefficient_matching(F: np.ndarray, C: np.ndarray, alpha: float) -> np.ndarray:
