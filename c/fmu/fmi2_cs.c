@@ -327,14 +327,7 @@ static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, c
 
 FMI2_UNSUPPORTED_FUNCTIONS(FMI2_DEFINE_UNSUPPORTED)
 
-FMI2_DEFINE_UNSUPPORTED(fmi2GetFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate *FMUstate), (void)FMUstate)
-FMI2_DEFINE_UNSUPPORTED(fmi2SetFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate FMUstate), (void)FMUstate)
-FMI2_DEFINE_UNSUPPORTED(fmi2FreeFMUstate, NO_FMU_STATE, (fmi2Component c, fmi2FMUstate *FMUstate), (void)FMUstate)
-FMI2_DEFINE_UNSUPPORTED(fmi2SerializedFMUstateSize, NO_SERIALIZATION,
-                        (fmi2Component c, fmi2FMUstate FMUstate, size_t *size), (void)FMUstate, (void)size)
-FMI2_DEFINE_UNSUPPORTED(fmi2SerializeFMUstate, NO_SERIALIZATION,
-                        (fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size),
-                        (void)FMUstate, (void)serializedState, (void)size)
-FMI2_DEFINE_UNSUPPORTED(fmi2DeSerializeFMUstate, NO_SERIALIZATION,
-                        (fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *FMUstate),
-                        (void)serializedState, (void)size, (void)FMUstate)
+/* fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate, fmi2SerializedFMUstateSize,
+   fmi2SerializeFMUstate, fmi2DeSerializeFMUstate */
+FMI_DEFINE_NO_FMU_STATE(fmi2, fmi2Component, fmi2_unsupported_call, FMUstate, DeSerialize, NO_FMU_STATE,
+                        NO_SERIALIZATION)

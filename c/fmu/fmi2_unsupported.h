@@ -5,7 +5,7 @@
  *
  * A file that includes it defines the reasons in its own words (FMI2_WHY_DIRECTIONAL,
  * FMI2_WHY_INPUT_DERIVATIVES, FMI2_WHY_OUTPUT_DERIVATIVES: string literals) and
- *   static fmi2Status fmi2_unsupported_call(fmi2Component c, const char *function, const char *why)
+ *   static fmi2Status fmi2_unsupported_call(fmi2Component instance, const char *function, const char *why)
  * (the refusal of a call; c may be NULL), then expands
  * FMI2_UNSUPPORTED_FUNCTIONS(FMI2_DEFINE_UNSUPPORTED).
  */
@@ -15,27 +15,22 @@
 #include <stddef.h>
 
 #include "fmi2Functions.h"
+#include "fmi_unsupported.h"
 
-/* name, reason, parameters (the standard's names), then a (void) cast of every parameter but
-   the component `c` (C99 has no unnamed parameters, and -Wextra -Werror refuses unused ones). */
-#define FMI2_DEFINE_UNSUPPORTED(name, why, parameters, ...)                                  \
-    fmi2Status name parameters                                                              \
-    {                                                                                       \
-        (void)0, __VA_ARGS__;                                                               \
-        return fmi2_unsupported_call(c, #name, why);                                        \
-    }
+/* name, reason, parameters, the (void) casts: see fmi_unsupported.h. */
+#define FMI2_DEFINE_UNSUPPORTED(...) FMI_DEFINE_UNSUPPORTED(fmi2Status, fmi2_unsupported_call, __VA_ARGS__)
 
 #define FMI2_UNSUPPORTED_FUNCTIONS(X)                                                                            \
     X(fmi2GetDirectionalDerivative, FMI2_WHY_DIRECTIONAL,                                                        \
-      (fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,                                \
+      (fmi2Component instance, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,                                \
        const fmi2ValueReference vKnown_ref[], size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]),    \
       (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown)        \
     X(fmi2SetRealInputDerivatives, FMI2_WHY_INPUT_DERIVATIVES,                                                   \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],                    \
+      (fmi2Component instance, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[],                    \
        const fmi2Real value[]),                                                                                  \
       (void)vr, (void)nvr, (void)order, (void)value)                                                             \
     X(fmi2GetRealOutputDerivatives, FMI2_WHY_OUTPUT_DERIVATIVES,                                                 \
-      (fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], fmi2Real value[]), \
+      (fmi2Component instance, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer order[], fmi2Real value[]), \
       (void)vr, (void)nvr, (void)order, (void)value)
 
 #endif

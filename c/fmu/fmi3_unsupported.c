@@ -67,17 +67,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
 
 /* --- FMU state ------------------------------------------------------------------------ */
 
-FMI3_DEFINE_UNSUPPORTED(fmi3GetFMUState, NO_FMU_STATE, (fmi3Instance instance, fmi3FMUState *FMUState),
-                        (void)FMUState)
-FMI3_DEFINE_UNSUPPORTED(fmi3SetFMUState, NO_FMU_STATE, (fmi3Instance instance, fmi3FMUState FMUState),
-                        (void)FMUState)
-FMI3_DEFINE_UNSUPPORTED(fmi3FreeFMUState, NO_FMU_STATE, (fmi3Instance instance, fmi3FMUState *FMUState),
-                        (void)FMUState)
-FMI3_DEFINE_UNSUPPORTED(fmi3SerializedFMUStateSize, NO_SERIALIZATION,
-                        (fmi3Instance instance, fmi3FMUState FMUState, size_t *size), (void)FMUState, (void)size)
-FMI3_DEFINE_UNSUPPORTED(fmi3SerializeFMUState, NO_SERIALIZATION,
-                        (fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size),
-                        (void)FMUState, (void)serializedState, (void)size)
-FMI3_DEFINE_UNSUPPORTED(fmi3DeserializeFMUState, NO_SERIALIZATION,
-                        (fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
-                         fmi3FMUState *FMUState), (void)serializedState, (void)size, (void)FMUState)
+/* fmi3GetFMUState, fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize,
+   fmi3SerializeFMUState, fmi3DeserializeFMUState */
+FMI_DEFINE_NO_FMU_STATE(fmi3, fmi3Instance, fmi3_unsupported_call, FMUState, Deserialize, NO_FMU_STATE,
+                        NO_SERIALIZATION)

@@ -33,15 +33,10 @@
 #include <stddef.h>
 
 #include "fmi3Functions.h"
+#include "fmi_unsupported.h"
 
-/* name, reason, parameters (the standard's names), then a (void) cast of every parameter but
-   `instance` (C99 has no unnamed parameters, and -Wextra -Werror refuses unused ones). */
-#define FMI3_DEFINE_UNSUPPORTED(name, why, parameters, ...)                                  \
-    fmi3Status name parameters                                                              \
-    {                                                                                       \
-        (void)0, __VA_ARGS__;                                                               \
-        return fmi3_unsupported_call(instance, #name, why);                                 \
-    }
+/* name, reason, parameters, the (void) casts: see fmi_unsupported.h. */
+#define FMI3_DEFINE_UNSUPPORTED(...) FMI_DEFINE_UNSUPPORTED(fmi3Status, fmi3_unsupported_call, __VA_ARGS__)
 
 #define FMI3_UNSUPPORTED_FUNCTIONS(X)                                                                            \
     X(fmi3EnterEventMode, FMI3_WHY_EVENT_MODE, (fmi3Instance instance), (void)0)                                 \

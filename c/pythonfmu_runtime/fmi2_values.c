@@ -107,38 +107,9 @@ SETTER(String, STRING)
 
 /* ---- FMU states (values.c) ----------------------------------------------------------------- */
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    INSTANCE("fmi2GetFMUstate", CAN_SAVE)
-    return FINISH(values_get_state(instance, "fmi2GetFMUstate", FMUstate), instance->state);
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    INSTANCE("fmi2SetFMUstate", CAN_SAVE)
-    return FINISH(values_set_state(instance, "fmi2SetFMUstate", FMUstate), instance->state);
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    INSTANCE("fmi2FreeFMUstate", ANY_STATE)
-    return (fmi2Status)values_free_state(instance, "fmi2FreeFMUstate", FMUstate);
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
-    INSTANCE("fmi2SerializedFMUstateSize", ANY_STATE)
-    return (fmi2Status)values_serialise_state(instance, "fmi2SerializedFMUstateSize", FMUstate, NULL, size);
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    INSTANCE("fmi2SerializeFMUstate", ANY_STATE)
-    return (fmi2Status)values_serialise_state(instance, "fmi2SerializeFMUstate", FMUstate,
-                                              (unsigned char *)serializedState, &size);
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate) {
-    INSTANCE("fmi2DeSerializeFMUstate", ANY_STATE)
-    return (fmi2Status)values_deserialise_state(instance, "fmi2DeSerializeFMUstate",
-                                                (const unsigned char *)serializedState, size, FMUstate);
-}
+/* fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate, fmi2SerializedFMUstateSize, fmi2SerializeFMUstate,
+   fmi2DeSerializeFMUstate */
+RUNTIME_DEFINE_FMU_STATE_CALLS(fmi2, fmi2Component, FMUstate, DeSerialize)
 
 /* ---- not provided by pythonfmu slaves ------------------------------------------------------ */
 

@@ -102,33 +102,6 @@ FMI3_DEFINE_TYPES_NEITHER_HAS
 
 /* ---- FMU states (values.c) ----------------------------------------------------------------- */
 
-fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    INSTANCE("fmi3GetFMUState", CAN_SAVE)
-    return FINISH(values_get_state(instance, "fmi3GetFMUState", FMUState), instance->state);
-}
-
-fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState) {
-    INSTANCE("fmi3SetFMUState", CAN_SAVE)
-    return FINISH(values_set_state(instance, "fmi3SetFMUState", FMUState), instance->state);
-}
-
-fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState) {
-    INSTANCE("fmi3FreeFMUState", ANY_STATE)
-    return (fmi3Status)values_free_state(instance, "fmi3FreeFMUState", FMUState);
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size) {
-    INSTANCE("fmi3SerializedFMUStateSize", ANY_STATE)
-    return (fmi3Status)values_serialise_state(instance, "fmi3SerializedFMUStateSize", FMUState, NULL, size);
-}
-
-fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState, fmi3Byte serializedState[], size_t size) {
-    INSTANCE("fmi3SerializeFMUState", ANY_STATE)
-    return (fmi3Status)values_serialise_state(instance, "fmi3SerializeFMUState", FMUState, serializedState, &size);
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[], size_t size,
-                                   fmi3FMUState *FMUState) {
-    INSTANCE("fmi3DeserializeFMUState", ANY_STATE)
-    return (fmi3Status)values_deserialise_state(instance, "fmi3DeserializeFMUState", serializedState, size, FMUState);
-}
+/* fmi3GetFMUState, fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize, fmi3SerializeFMUState,
+   fmi3DeserializeFMUState */
+RUNTIME_DEFINE_FMU_STATE_CALLS(fmi3, fmi3Instance, FMUState, Deserialize)

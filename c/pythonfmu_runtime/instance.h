@@ -93,6 +93,40 @@ int instance_finish(Instance *instance, int status, State next);
         return FINISH(slave_recreate(&instance->slave, #fmiX "Reset"), INSTANTIATED);                            \
     }
 
+/* The six FMU-state functions on values.c, for FMI 2 (fmiX fmi2, St FMUstate, Deserialize
+ * DeSerialize) or FMI 3 (fmi3, FMUState, Deserialize), on the including file's INSTANCE and
+ * FINISH: get and set need a state that can be saved (CAN_SAVE) and move it only to Error. */
+#define RUNTIME_DEFINE_FMU_STATE_CALLS(fmiX, InstanceType, St, Deserialize)                                      \
+    fmiX##Status fmiX##Get##St(InstanceType c, fmiX##St *FMUState) {                                             \
+        INSTANCE(#fmiX "Get" #St, CAN_SAVE)                                                                      \
+        return FINISH(values_get_state(instance, #fmiX "Get" #St, FMUState), instance->state);                   \
+    }                                                                                                            \
+    fmiX##Status fmiX##Set##St(InstanceType c, fmiX##St FMUState) {                                              \
+        INSTANCE(#fmiX "Set" #St, CAN_SAVE)                                                                      \
+        return FINISH(values_set_state(instance, #fmiX "Set" #St, FMUState), instance->state);                   \
+    }                                                                                                            \
+    fmiX##Status fmiX##Free##St(InstanceType c, fmiX##St *FMUState) {                                            \
+        INSTANCE(#fmiX "Free" #St, ANY_STATE)                                                                    \
+        return (fmiX##Status)values_free_state(instance, #fmiX "Free" #St, FMUState);                            \
+    }                                                                                                            \
+    fmiX##Status fmiX##Serialized##St##Size(InstanceType c, fmiX##St FMUState, size_t *size) {                   \
+        INSTANCE(#fmiX "Serialized" #St "Size", ANY_STATE)                                                       \
+        return (fmiX##Status)values_serialise_state(instance, #fmiX "Serialized" #St "Size", FMUState, NULL,     \
+                                                    size);                                                       \
+    }                                                                                                            \
+    fmiX##Status fmiX##Serialize##St(InstanceType c, fmiX##St FMUState, fmiX##Byte serializedState[],            \
+                                     size_t size) {                                                              \
+        INSTANCE(#fmiX "Serialize" #St, ANY_STATE)                                                               \
+        return (fmiX##Status)values_serialise_state(instance, #fmiX "Serialize" #St, FMUState,                   \
+                                                    (unsigned char *)serializedState, &size);                    \
+    }                                                                                                            \
+    fmiX##Status fmiX##Deserialize##St(InstanceType c, const fmiX##Byte serializedState[], size_t size,          \
+                                       fmiX##St *FMUState) {                                                     \
+        INSTANCE(#fmiX #Deserialize #St, ANY_STATE)                                                              \
+        return (fmiX##Status)values_deserialise_state(instance, #fmiX #Deserialize #St,                          \
+                                                      (const unsigned char *)serializedState, size, FMUState);   \
+    }
+
 /* Free what the last get of Strings returned. */
 void instance_release_strings(Instance *instance);
 

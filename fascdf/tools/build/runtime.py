@@ -29,7 +29,7 @@ RUNTIME_SOURCE_DIR = PROJECT_ROOT / "c" / "pythonfmu_runtime"
 HEADERS = {2: PROJECT_ROOT / "c" / "include" / "fmi2", 3: PROJECT_ROOT / "c" / "include" / "fmi3"}
 #: The lists of unsupported functions shared with the compiled blocks' FMI layer (c/fmu).
 SHARED_HEADER_DIR = PROJECT_ROOT / "c" / "fmu"
-SHARED_HEADERS = {2: ("fmi2_unsupported.h",), 3: ("fmi3_unsupported.h",)}
+SHARED_HEADERS = {2: ("fmi2_unsupported.h", "fmi_unsupported.h"), 3: ("fmi3_unsupported.h", "fmi_unsupported.h")}
 #: Sources of each FMI version's library (all but the fmi2_/fmi3_ files are shared).
 _SHARED_SOURCES = ("python_api.c", "slave.c", "fast_path.c", "instance.c", "values.c")
 SOURCES = {2: (*_SHARED_SOURCES, "fmi2_functions.c", "fmi2_values.c"),
