@@ -148,10 +148,17 @@ def unit_definitions(units: Iterable[str]) -> Element:
     return element
 
 
-def insert_after_cosimulation(root: Element, element: Element) -> None:
-    """Put `element` where the schemas want UnitDefinitions: right after CoSimulation."""
+def write_unit_definitions(root: Element, units: Iterable[str]) -> None:
+    """The model description's UnitDefinitions of these units (none if there are none), in
+    place of any the builder wrote, where the schemas want them: right after CoSimulation."""
+    used = set(units)
+    if not used:
+        return
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
     position = next(i for i, child in enumerate(list(root)) if child.tag == "CoSimulation") + 1
-    root.insert(position, element)
+    root.insert(position, unit_definitions(used))
 
 
 def build_guid(namespace: str, model_name: str) -> str | None:

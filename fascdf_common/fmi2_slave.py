@@ -19,11 +19,10 @@ from fascdf_common.block_glue import (
     BlockBehaviour,
     VariableSpec,
     choices_annotations,
-    insert_after_cosimulation,
     model_structure,
     range_attributes,
-    unit_definitions,
     variable_options,
+    write_unit_definitions,
 )
 
 #: DefaultExperiment of the paper's simulation (Section 5.1).
@@ -101,9 +100,7 @@ class BlockSlave(BlockBehaviour, Fmi2Slave):
     def _add_declarations(self, root: Element) -> None:
         """Units, min/max and choices: <Real start=".." unit=".." min=".." max=".."/>, and
         <Annotations><Tool name="fascdf"><Choices>a b</Choices></Tool></Annotations> last."""
-        used = {s.unit for s in self.specs.values() if s.unit}
-        if used:
-            insert_after_cosimulation(root, unit_definitions(used))
+        write_unit_definitions(root, {s.unit for s in self.specs.values() if s.unit})
         for scalar in root.find("ModelVariables"):
             spec = self.specs[scalar.get("name")]
             type_element = scalar[0]  # Real, Integer or String

@@ -43,11 +43,10 @@ from fascdf_common.block_glue import (
     VariableSpec,
     array_names,
     choices_annotations,
-    insert_after_cosimulation,
     model_structure,
     range_attributes,
-    unit_definitions,
     variable_options,
+    write_unit_definitions,
 )
 from fascdf_common.fmi2_slave import PAPER_EXPERIMENT, BlockSlave
 
@@ -295,10 +294,7 @@ class BlockSlave3(BlockBehaviour, Fmi3Slave):
                 element.set("start", " ".join(repr(float(v)) for v in self.get_float64([vr])))
 
     def _add_units(self, root: Element) -> None:
-        old = root.find("UnitDefinitions")
-        if old is not None:
-            root.remove(old)
-        insert_after_cosimulation(root, unit_definitions({s.unit for s in self.specs.values() if s.unit} | {"s"}))
+        write_unit_definitions(root, {s.unit for s in self.specs.values() if s.unit} | {"s"})
 
     def _add_ranges_and_choices(self, root: Element) -> None:
         """min/max after the other attributes of a scalar; choices as the first child:
