@@ -159,6 +159,12 @@ def core_speed_table() -> str:
     return dated_table("core_speed-*.json")
 
 
+def core_speed_replaced_table() -> str:
+    """The plain-float kernels against the numpy cores they replaced (those cores are gone since;
+    the run is reproducible at commit 863b207)."""
+    return dated_table("core_speed_against_replaced_cores-*.json")
+
+
 def bench_profile() -> str:
     name, document = newest("bench-*.json")
     if "profile_markdown" not in document:
@@ -329,6 +335,7 @@ def sweep_throughput() -> str:
 RENDERERS: dict[str, Callable[[], str]] = {
     "loop-speed-table": loop_speed_table,
     "core-speed-table": core_speed_table,
+    "core-speed-replaced-table": core_speed_replaced_table,
     "compiled-replay": compiled_replay,
     "compiled-system": compiled_system,
     "compiled-summary": compiled_summary,

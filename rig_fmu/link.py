@@ -74,35 +74,93 @@ class RigState:
     round_trip: float
 
 
-class RigLink:
+class RigLinkBase:
+    """What RigLink and rig_fmu.opcua_link.OpcUaLink share: the mode, the timeouts, the counters
+    and the newest state; the step counts and the degraded fraction; the end of a free-running
+    step and the RigSilent message. Each link adds its transport's state and messages."""
+
+    def __init__(self, address: str, mode: str, reply_timeout: float, dead_timeout: float,
+                 clock: Callable[[], float]) -> None:
+        if mode not in p.MODES:
+            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
+        self.name = f"rig {address} ({mode})"
+        self.mode = mode
+        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
+        self.clock = clock
+        self.counters = Counters()
+        self.tracker = p.SequenceTracker()
+        self.state: RigState | None = None
+        self.command_sequence = 0        # sequence of the newest command
+        self.last_state_time = 0.0       # host clock when the newest state was accepted
+        self.configured = self.stopped = self.silent = False
+        self.tick = 0.0
+
+    def _count_step(self, degraded: bool) -> None:
+        self.counters.steps += 1
+        if degraded:
+            self.counters.degraded_steps += 1
+
+    @property
+    def lost(self) -> int:
+        return self.tracker.lost
+
+    @property
+    def degraded_fraction(self) -> float:
+        c = self.counters
+        return c.degraded_steps / c.steps if c.steps else 0.0
+
+    def is_degraded(self, threshold: float) -> bool:
+        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+
+    def _end_free_step(self, state: RigState | None, now: float, t: float, applied: str, what: str) -> RigState:
+        """A free-running step ends with the newest usable state (state; its flags checked)
+        or, with none, the last one held, until nothing usable came for dead_timeout.
+        applied: what the watchdog message says about the commands ("; ..." or "")."""
+        if state is not None:
+            if state.flags & p.FLAG_WATCHDOG:
+                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
+                               f"{state.rig_time:.6g} s, t = {t:.6g} s{applied}; commands stopped arriving")
+            if state.flags & p.FLAG_STOPPED:
+                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, t = {t:.6g} s)")
+            self._count_step(degraded=False)
+            return state
+        age = now - self.last_state_time
+        if age > self.dead_timeout:
+            raise self._silent(now, self.last_state_time, t, what)
+        self.counters.held_steps += 1
+        self._count_step(degraded=age > self.reply_timeout)
+        return self.state
+
+    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
+        self.silent = True
+        extra = self._silence_details(now)
+        detail = f" ({'; '.join(extra)})" if extra else ""
+        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
+                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {self._last_seen(now)}{detail}")
+
+    def _last_seen(self, now: float) -> str:
+        state = self.state
+        return (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command "
+                f"{state.ack} applied, {now - self.last_state_time:.3g} s ago)")
+
+    def _silence_details(self, now: float) -> list[str]:
+        """What the transport adds to a RigSilent message."""
+        return []
+
+
+class RigLink(RigLinkBase):
     """A UDP link to one rig at host:port, mode "lockstep" or "free"."""
 
     def __init__(self, host: str, port: int, mode: str, reply_timeout: float, dead_timeout: float,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        if mode not in p.MODES:
-            raise ValueError(f"mode must be one of {', '.join(p.MODES)}, got {mode!r}")
-        self.host, self.port, self.mode = host, port, mode
-        self.reply_timeout, self.dead_timeout = reply_timeout, dead_timeout
-        self.clock = clock
-        self.counters = Counters()
+        super().__init__(f"{host}:{port}", mode, reply_timeout, dead_timeout, clock)
+        self.host, self.port = host, port
         self.rejects = p.RejectCounter()
-        self.tracker = p.SequenceTracker()
         self.sock: socket.socket | None = None
-        self.command_sequence = 0        # sequence of the newest host datagram
-        self.state: RigState | None = None
-        self.last_state_time = 0.0       # host clock when the newest state was accepted
         self.last_datagram_time = 0.0    # host clock of the newest datagram of any class
         self.refused = False             # an ICMP "port unreachable" came back
-        self.configured = False
-        self.stopped = False
-        self.silent = False
-        self.tick = 0.0
         self._late_round_trip = 0.0
         self._echo_time = 0.0            # send_time of the newest accepted rig datagram
-
-    @property
-    def name(self) -> str:
-        return f"rig {self.host}:{self.port} ({self.mode})"
 
     @property
     def is_open(self) -> bool:
@@ -235,16 +293,15 @@ class RigLink:
         self.counters.accepted += 1
         return state
 
-    def _silent(self, now: float, since: float, t: float, what: str) -> RigSilent:
-        self.silent = True
-        state = self.state
-        if state is not None:
-            last = (f"last sequence number seen {state.sequence} (rig time {state.rig_time:.6g} s, command "
-                    f"{state.ack} applied, {now - self.last_state_time:.3g} s ago)")
-            if self.tracker.highest > state.sequence:
-                last += f", newest unusable {self.tracker.highest}"
-        else:
-            last = "no datagram seen"
+    def _last_seen(self, now: float) -> str:
+        if self.state is None:
+            return "no datagram seen"
+        last = super()._last_seen(now)
+        if self.tracker.highest > self.state.sequence:
+            last += f", newest unusable {self.tracker.highest}"
+        return last
+
+    def _silence_details(self, now: float) -> list[str]:
         extra = []
         if self.refused:
             extra.append("ICMP port unreachable: nothing listens there")
@@ -256,9 +313,7 @@ class RigLink:
                                              if self._late_round_trip else ""))
         if c.rejected:
             extra.append(f"{c.rejected} rejected ({self.rejects.reasons[0]})")
-        detail = f" ({'; '.join(extra)})" if extra else ""
-        return RigSilent(f"{self.name} silent: no usable {what} for {now - since:.3g} s (dead_timeout "
-                         f"{self.dead_timeout:g} s) at t = {t:.6g} s; {last}{detail}")
+        return extra
 
     # -- protocol -------------------------------------------------------------------------------
     def configure(self, values: dict, start_time: float) -> RigState:
@@ -343,41 +398,9 @@ class RigLink:
                 self.counters.retransmissions += 1
                 resend = now + self.reply_timeout
             self._wait(min(resend, self.last_state_time + self.dead_timeout))
-        now = self.clock()
-        if newest is not None:
-            state = self._accept(*newest)
-            if state.flags & p.FLAG_WATCHDOG:
-                raise RigFault(f"{self.name}: the rig's watchdog tripped (torque zeroed) at rig time "
-                               f"{state.rig_time:.6g} s, t = {t:.6g} s; last command it applied "
-                               f"{state.ack} of {self.command_sequence}; commands stopped arriving")
-            if state.flags & p.FLAG_STOPPED:
-                raise RigFault(f"{self.name} reports it is stopped (rig time {state.rig_time:.6g} s, "
-                               f"t = {t:.6g} s)")
-            self._count_step(degraded=False)
-            return state
-        age = now - self.last_state_time
-        if age > self.dead_timeout:
-            raise self._silent(now, self.last_state_time, t, "STATE")
-        self.counters.held_steps += 1
-        self._count_step(degraded=age > self.reply_timeout)
-        return self.state
-
-    def _count_step(self, degraded: bool) -> None:
-        self.counters.steps += 1
-        if degraded:
-            self.counters.degraded_steps += 1
-
-    @property
-    def lost(self) -> int:
-        return self.tracker.lost
-
-    @property
-    def degraded_fraction(self) -> float:
-        c = self.counters
-        return c.degraded_steps / c.steps if c.steps else 0.0
-
-    def is_degraded(self, threshold: float) -> bool:
-        return self.counters.steps >= MIN_STEPS_FOR_DEGRADED and self.degraded_fraction > threshold
+        state = self._accept(*newest) if newest is not None else None
+        return self._end_free_step(state, self.clock(), t, f"; last command it applied "
+                                   f"{state.ack if state else 0} of {self.command_sequence}", "STATE")
 
     def stop(self, wait: float) -> bool:
         """Send STOP (the rig zeroes the torque); wait up to `wait` s for STOP_ACK,

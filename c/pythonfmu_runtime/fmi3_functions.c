@@ -11,54 +11,19 @@
 #include <string.h>
 
 #include "fmi3_instance.h"
+#include "fmi3_unsupported.h"
 
 const char *const slave_real_getter = "get_float64";
 const char *const slave_real_setter = "set_float64";
 
 static void log_to_host(void *context, int status, const char *category, const char *message) {
     Instance *instance = context;
-    if (instance->log_message) instance->log_message(instance->environment, (fmi3Status)status, category, message);
+    fmi3LogMessageCallback logger = (fmi3LogMessageCallback)instance->host_logger;
+    if (logger) logger(instance->host_environment, (fmi3Status)status, category, message);
 }
 
-static const char *state_name(State state) {
-    switch (state) {
-    case INSTANTIATED: return "Instantiated";
-    case INITIALIZATION_MODE: return "InitializationMode";
-    case STEP_MODE: return "StepMode";
-    case STEP_DISCARDED: return "StepMode (after a discarded step)";
-    case TERMINATED: return "Terminated";
-    default: return "Error";
-    }
-}
-
-int fmi3_allowed(Instance *instance, const char *function, unsigned states) {
-    if (instance->state & states) return 1;
-    slave_log(&instance->slave, SLAVE_ERROR, "%s is not allowed in state %s", function, state_name(instance->state));
-    return 0;
-}
-
-fmi3Status fmi3_finish(Instance *instance, int status, State next) {
-    if (status == SLAVE_OK || status == SLAVE_WARNING) {
-        instance->state = next;
-    } else if (status >= SLAVE_ERROR) {
-        instance->state = ERROR_STATE;
-    }
-    return (fmi3Status)status;
-}
-
-void fmi3_release_strings(Instance *instance) {
-    for (size_t i = 0; i < instance->string_count; i++) free(instance->strings[i]);
-    free(instance->strings);
-    instance->strings = NULL;
-    instance->string_count = 0;
-}
-
-static void free_instance(Instance *instance) {
-    slave_destroy(&instance->slave);
-    fmi3_release_strings(instance);
-    free(instance->name);
-    free(instance);
-}
+static const char *const state_names[STATE_COUNT] = {"Instantiated", "InitializationMode", "StepMode",
+                                                     "StepMode (after a discarded step)", "Terminated", "Error"};
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
@@ -72,94 +37,34 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
-    Instance *instance = calloc(1, sizeof *instance);
+    Instance *instance = instance_new(instanceName, state_names, instanceEnvironment, (void (*)(void))logMessage,
+                                      log_to_host, loggingOn);
     if (!instance) return NULL;
-    instance->name = strdup(instanceName ? instanceName : "");
-    instance->environment = instanceEnvironment;
-    instance->log_message = logMessage;
-    instance->slave.log = log_to_host;
-    instance->slave.log_context = instance;
-    instance->slave.logging_on = loggingOn;
-    char reason[1024];
     char *resources = NULL;
-    if (!instance->name) goto fail;
     if (eventModeUsed) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: event mode is not supported "
                   "(hasEventMode is false)");
-        goto fail;
-    }
-    if (!resourcePath || !(resources = strdup(resourcePath))) {
+    } else if (!resourcePath || !(resources = strdup(resourcePath))) {
         slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: no resource path given");
-        goto fail;
+    } else {
+        for (size_t n = strlen(resources); n > 1 && resources[n - 1] == '/'; n--) resources[n - 1] = '\0';
+        return instance_start(instance, "fmi3InstantiateCoSimulation", resources, "instantiationToken",
+                              instantiationToken, visible, "pythonfmu3.fmi3slave", "Fmi3Slave");
     }
-    for (size_t n = strlen(resources); n > 1 && resources[n - 1] == '/'; n--) resources[n - 1] = '\0';
-    if (slave_check_token(&instance->slave, "fmi3InstantiateCoSimulation", resources, "instantiationToken",
-                          instantiationToken) != 0)
-        goto fail;
-    if (python_attach(reason, sizeof reason) != 0) {
-        slave_log(&instance->slave, SLAVE_ERROR, "fmi3InstantiateCoSimulation: %s", reason);
-        goto fail;
-    }
-    if (slave_create(&instance->slave, "fmi3InstantiateCoSimulation", resources, instance->name, visible,
-                     "pythonfmu3.fmi3slave", "Fmi3Slave") != 0)
-        goto fail;
-    free(resources);
-    instance->state = INSTANTIATED;
-    return instance;
-fail:
-    free(resources);
-    free_instance(instance);
+    instance_free(instance);
     return NULL;
 }
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                          fmi3InstanceEnvironment instanceEnvironment,
-                                          fmi3LogMessageCallback logMessage) {
-    (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
-    (void)instanceName;
-    return NULL;
-}
-
-fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
-                                               fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
-                                               fmi3InstanceEnvironment instanceEnvironment,
-                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
-                                               fmi3LockPreemptionCallback lockPreemption,
-                                               fmi3UnlockPreemptionCallback unlockPreemption) {
-    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible, (void)loggingOn;
-    (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
-    return NULL;
-}
-
-void fmi3FreeInstance(fmi3Instance c) {
-    if (c) free_instance((Instance *)c);
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[]) {
-    (void)nCategories, (void)categories;
-    INSTANCE("fmi3SetDebugLogging", ANY_STATE)
-    instance->slave.logging_on = loggingOn;
-    return fmi3OK;
-}
+/* fmi3FreeInstance, fmi3SetDebugLogging, fmi3ExitInitializationMode, fmi3Terminate, fmi3Reset */
+RUNTIME_DEFINE_COMMON_CALLS(fmi3, fmi3Instance)
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
     /* as pythonfmu3's binary: the Python API has no place for the experiment here */
     (void)toleranceDefined, (void)tolerance, (void)startTime, (void)stopTimeDefined, (void)stopTime;
     INSTANCE("fmi3EnterInitializationMode", INSTANTIATED)
-    int status = slave_call_simple(&instance->slave, "fmi3EnterInitializationMode", "enter_initialization_mode", NULL);
-    return fmi3_finish(instance, status, INITIALIZATION_MODE);
-}
-
-fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    INSTANCE("fmi3ExitInitializationMode", INITIALIZATION_MODE)
-    int status = slave_call_simple(&instance->slave, "fmi3ExitInitializationMode", "exit_initialization_mode", NULL);
-    if (status == SLAVE_OK) status = slave_bind(&instance->slave, "fmi3ExitInitializationMode");
-    return fmi3_finish(instance, status, STEP_MODE);
+    return FINISH(slave_call_simple(&instance->slave, "fmi3EnterInitializationMode", "enter_initialization_mode", NULL),
+                  INITIALIZATION_MODE);
 }
 
 /* do_step through the slave (no fast path): the status and terminateSimulation of its result. */
@@ -167,11 +72,7 @@ static int plain_step(Instance *instance, double time, double step_size, fmi3Boo
     static const char function[] = "fmi3DoStep";
     PyGILStateToken gil;
     if (slave_enter(&instance->slave, function, &gil) != 0) return SLAVE_ERROR;
-    PyObject *args = py.PyTuple_New(2);
-    if (args) {
-        py.PyTuple_SetItem(args, 0, py.PyFloat_FromDouble(time));
-        py.PyTuple_SetItem(args, 1, py.PyFloat_FromDouble(step_size));
-    }
+    PyObject *args = instance_step_arguments(time, step_size);
     PyObject *result = args ? slave_call(&instance->slave, function, "do_step", args) : NULL;
     int status = SLAVE_ERROR;
     if (result) {
@@ -215,96 +116,52 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi
                                                       : currentCommunicationPoint;
     }
     if (status == SLAVE_DISCARD) instance->state = STEP_DISCARDED;
-    return fmi3_finish(instance, status, STEP_MODE);
+    return FINISH(status, STEP_MODE);
 }
 
-fmi3Status fmi3Terminate(fmi3Instance c) {
-    INSTANCE("fmi3Terminate", STEP_MODE | STEP_DISCARDED | ERROR_STATE)
-    return fmi3_finish(instance, slave_call_simple(&instance->slave, "fmi3Terminate", "terminate", NULL), TERMINATED);
-}
+/* ---- what pythonfmu3 slaves do not provide (the list shared with the compiled blocks:
+   c/fmu/fmi3_unsupported.h) ------------------------------------------------------------- */
 
-fmi3Status fmi3Reset(fmi3Instance c) {
-    INSTANCE("fmi3Reset", ANY_STATE)
-    return fmi3_finish(instance, slave_recreate(&instance->slave, "fmi3Reset"), INSTANTIATED);
-}
-
-/* ---- what pythonfmu3 slaves do not provide ------------------------------------------------ */
-
-static fmi3Status unsupported(fmi3Instance c, const char *function, const char *why) {
+static fmi3Status fmi3_unsupported_call(fmi3Instance c, const char *function, const char *why) {
     INSTANCE(function, ANY_STATE)
     slave_log(&instance->slave, SLAVE_ERROR, "%s is not supported: %s", function, why);
     return fmi3Error;
 }
 
+static fmi3Instance fmi3_refuse_instantiation(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage,
+                                              const char *function) {
+    (void)function;
+    if (logMessage) logMessage(environment, fmi3Error, "logStatusError", "this FMU is Co-Simulation only");
+    return NULL;
+}
+
 #define CO_SIMULATION_ONLY "this FMU is Co-Simulation only"
 #define NO_EVENT_MODE "it has no event mode and no clocks"
-#define UNSUPPORTED(name, why, params, ...)            \
-    fmi3Status name params {                           \
-        (void)0, __VA_ARGS__;                          \
-        return unsupported(c, #name, why);             \
-    }
+#define FMI3_WHY_EVENT_MODE NO_EVENT_MODE
+#define FMI3_WHY_STEP_MODE NO_EVENT_MODE
+#define FMI3_WHY_CLOCKS NO_EVENT_MODE
+#define FMI3_WHY_CONFIGURATION "it has no structural parameters"
+#define FMI3_WHY_MODEL_EXCHANGE CO_SIMULATION_ONLY
+#define FMI3_WHY_PARTITION CO_SIMULATION_ONLY
+#define FMI3_WHY_OUTPUT_DERIVATIVES "maxOutputDerivativeOrder is 0"
+#define FMI3_WHY_DIRECTIONAL "providesDirectionalDerivatives is false"
+#define FMI3_WHY_ADJOINT "providesAdjointDerivatives is false"
 
-UNSUPPORTED(fmi3EnterEventMode, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EnterStepMode, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EnterConfigurationMode, "it has no structural parameters", (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3ExitConfigurationMode, "it has no structural parameters", (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3EvaluateDiscreteStates, NO_EVENT_MODE, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3UpdateDiscreteStates, NO_EVENT_MODE,
-            (fmi3Instance c, fmi3Boolean *a, fmi3Boolean *b, fmi3Boolean *d, fmi3Boolean *e, fmi3Boolean *f,
-             fmi3Float64 *g), (void)a, (void)b, (void)d, (void)e, (void)f, (void)g)
-UNSUPPORTED(fmi3EnterContinuousTimeMode, CO_SIMULATION_ONLY, (fmi3Instance c), (void)0)
-UNSUPPORTED(fmi3CompletedIntegratorStep, CO_SIMULATION_ONLY,
-            (fmi3Instance c, fmi3Boolean a, fmi3Boolean *b, fmi3Boolean *d), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetTime, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a), (void)a)
-UNSUPPORTED(fmi3SetContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, const fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetContinuousStateDerivatives, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetEventIndicators, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b), (void)a,
-            (void)b)
-UNSUPPORTED(fmi3GetContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b), (void)a,
-            (void)b)
-UNSUPPORTED(fmi3GetNominalsOfContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3Float64 a[], size_t b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetNumberOfEventIndicators, CO_SIMULATION_ONLY, (fmi3Instance c, size_t *a), (void)a)
-UNSUPPORTED(fmi3GetNumberOfContinuousStates, CO_SIMULATION_ONLY, (fmi3Instance c, size_t *a), (void)a)
-UNSUPPORTED(fmi3ActivateModelPartition, CO_SIMULATION_ONLY, (fmi3Instance c, fmi3ValueReference a, fmi3Float64 b),
-            (void)a, (void)b)
-UNSUPPORTED(fmi3GetOutputDerivatives, "maxOutputDerivativeOrder is 0",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3Int32 d[], fmi3Float64 e[], size_t f),
-            (void)a, (void)b, (void)d, (void)e, (void)f)
-UNSUPPORTED(fmi3GetDirectionalDerivative, "providesDirectionalDerivatives is false",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3ValueReference d[], size_t e,
-             const fmi3Float64 f[], size_t g, fmi3Float64 h[], size_t i),
-            (void)a, (void)b, (void)d, (void)e, (void)f, (void)g, (void)h, (void)i)
-UNSUPPORTED(fmi3GetAdjointDerivative, "providesAdjointDerivatives is false",
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, const fmi3ValueReference d[], size_t e,
-             const fmi3Float64 f[], size_t g, fmi3Float64 h[], size_t i),
-            (void)a, (void)b, (void)d, (void)e, (void)f, (void)g, (void)h, (void)i)
-UNSUPPORTED(fmi3GetNumberOfVariableDependencies, "the model description lists the dependencies",
-            (fmi3Instance c, fmi3ValueReference a, size_t *b), (void)a, (void)b)
-UNSUPPORTED(fmi3GetVariableDependencies, "the model description lists the dependencies",
-            (fmi3Instance c, fmi3ValueReference a, size_t b[], fmi3ValueReference d[], size_t e[],
-             fmi3DependencyKind f[], size_t g), (void)a, (void)b, (void)d, (void)e, (void)f, (void)g)
-UNSUPPORTED(fmi3GetIntervalDecimal, NO_EVENT_MODE,
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3Float64 d[], fmi3IntervalQualifier e[]),
-            (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3GetIntervalFraction, NO_EVENT_MODE,
-            (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3UInt64 d[], fmi3UInt64 e[],
-             fmi3IntervalQualifier f[]), (void)a, (void)b, (void)d, (void)e, (void)f)
-UNSUPPORTED(fmi3GetShiftDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3GetShiftFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            fmi3UInt64 d[], fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3SetIntervalDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetIntervalFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3UInt64 d[], const fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3SetShiftDecimal, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Float64 d[]), (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetShiftFraction, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3UInt64 d[], const fmi3UInt64 e[]), (void)a, (void)b, (void)d, (void)e)
-UNSUPPORTED(fmi3GetClock, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b, fmi3Clock d[]),
-            (void)a, (void)b, (void)d)
-UNSUPPORTED(fmi3SetClock, NO_EVENT_MODE, (fmi3Instance c, const fmi3ValueReference a[], size_t b,
-            const fmi3Clock d[]), (void)a, (void)b, (void)d)
+FMI3_DEFINE_REFUSED_INSTANTIATIONS
+FMI3_UNSUPPORTED_FUNCTIONS(FMI3_DEFINE_UNSUPPORTED)
+
+FMI3_DEFINE_UNSUPPORTED(fmi3GetNumberOfVariableDependencies, "the model description lists the dependencies",
+                        (fmi3Instance instance, fmi3ValueReference dependent, size_t *nDependencies),
+                        (void)dependent, (void)nDependencies)
+FMI3_DEFINE_UNSUPPORTED(fmi3GetVariableDependencies, "the model description lists the dependencies",
+                        (fmi3Instance instance, fmi3ValueReference dependent, size_t elementIndicesOfDependent[],
+                         fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
+                         fmi3DependencyKind dependencyKinds[], size_t nDependencies),
+                        (void)dependent, (void)elementIndicesOfDependent, (void)independents,
+                        (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies)
+FMI3_DEFINE_UNSUPPORTED(fmi3GetClock, NO_EVENT_MODE,
+                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]),
+                        (void)vr, (void)nvr, (void)values)
+FMI3_DEFINE_UNSUPPORTED(fmi3SetClock, NO_EVENT_MODE,
+                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]),
+                        (void)vr, (void)nvr, (void)values)

@@ -27,9 +27,13 @@ from fascdf.tools.build.compiled import find_compiler
 
 RUNTIME_SOURCE_DIR = PROJECT_ROOT / "c" / "pythonfmu_runtime"
 HEADERS = {2: PROJECT_ROOT / "c" / "include" / "fmi2", 3: PROJECT_ROOT / "c" / "include" / "fmi3"}
-#: Sources of each FMI version's library (python_api.c and slave.c are shared).
-SOURCES = {2: ("python_api.c", "slave.c", "fast_path.c", "fmi2_functions.c", "fmi2_values.c"),
-           3: ("python_api.c", "slave.c", "fast_path.c", "fmi3_functions.c", "fmi3_values.c")}
+#: The lists of unsupported functions shared with the compiled blocks' FMI layer (c/fmu).
+SHARED_HEADER_DIR = PROJECT_ROOT / "c" / "fmu"
+SHARED_HEADERS = {2: ("fmi2_unsupported.h", "fmi_unsupported.h"), 3: ("fmi3_unsupported.h", "fmi_unsupported.h")}
+#: Sources of each FMI version's library (all but the fmi2_/fmi3_ files are shared).
+_SHARED_SOURCES = ("python_api.c", "slave.c", "fast_path.c", "instance.c", "values.c")
+SOURCES = {2: (*_SHARED_SOURCES, "fmi2_functions.c", "fmi2_values.c"),
+           3: (*_SHARED_SOURCES, "fmi3_functions.c", "fmi3_values.c")}
 #: -fvisibility=hidden: only the FMI functions are exported. No -g: no build paths in the binary.
 FLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden")
 LIBS = ("-ldl", "-lpthread")
@@ -126,7 +130,8 @@ def runtime_binary(fmi_version: int = 2) -> bytes:
         raise RuntimeBuildError(str(error)) from None
     config = recorded_config_source()
     sources = [RUNTIME_SOURCE_DIR / name for name in SOURCES[fmi_version]]
-    headers = sorted([*RUNTIME_SOURCE_DIR.glob("*.h"), *HEADERS[fmi_version].glob("*.h")])
+    headers = sorted([*RUNTIME_SOURCE_DIR.glob("*.h"), *HEADERS[fmi_version].glob("*.h"),
+                      *(SHARED_HEADER_DIR / name for name in SHARED_HEADERS[fmi_version])])
     digest = hashlib.sha256()
     for part in (" ".join(compiler), " ".join(FLAGS + LIBS), config, str(fmi_version)):
         digest.update(part.encode() + b"\0")
@@ -139,6 +144,7 @@ def runtime_binary(fmi_version: int = 2) -> bytes:
             (staging / "recorded_config.c").write_text(config, encoding="utf-8")
             library = staging / "runtime.so"
             _compile([*compiler, *FLAGS, f"-I{RUNTIME_SOURCE_DIR}", f"-I{HEADERS[fmi_version]}",
+                      f"-I{SHARED_HEADER_DIR}",
                       *(str(s) for s in sources), "recorded_config.c", "-o", str(library), *LIBS],
                      cwd=staging, what=f"compiling the FMI {fmi_version} runtime (c/pythonfmu_runtime)")
             _COMPILED[key] = library.read_bytes()
