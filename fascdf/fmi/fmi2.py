@@ -12,13 +12,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fascdf.files import file_sha256
 from fascdf.fmi.model import (
     FmuInterface,
     Variable,
-    complete_dependencies,
     declared_choices,
-    dependency_table,
+    interface_of,
     optional_number,
     status_name,
 )
@@ -37,16 +35,7 @@ def read_fmi2_interface(path: Path, md: Any) -> FmuInterface:
             start=v.start, description=v.description or "",
             minimum=optional_number(v.min), maximum=optional_number(v.max),
             nominal=optional_number(v.nominal), choices=choices.get(v.name))
-    outputs_deps = dependency_table(md.outputs, variables)
-    initial_deps = dependency_table(md.initialUnknowns, variables)
-    complete_dependencies(variables, outputs_deps, initial_deps)
-    experiment = md.defaultExperiment
-    step = optional_number(experiment.stepSize) if experiment is not None else None
-    return FmuInterface(path=path, model_name=md.modelName,
-                        model_identifier=md.coSimulation.modelIdentifier, fmi_version=md.fmiVersion,
-                        guid=md.guid, variables=variables, output_dependencies=outputs_deps,
-                        initial_dependencies=initial_deps, default_step=step,
-                        sha256=file_sha256(path), model_description=md)
+    return interface_of(path, md, variables)
 
 
 #: fmpy's native logger proxy (it formats the variadic message) keeps one logger for the

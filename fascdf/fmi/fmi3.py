@@ -27,13 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
-from fascdf.files import file_sha256
 from fascdf.fmi.model import (
     FmuInterface,
     Variable,
-    complete_dependencies,
     declared_choices,
-    dependency_table,
+    interface_of,
     optional_number,
     status_name,
 )
@@ -89,16 +87,7 @@ def read_fmi3_interface(path: Path, md: Any, where: str, field_name: str) -> Fmu
         for k, name in enumerate(names):
             add(Variable(name=name, start=starts[k] if starts else None, fmi_type=v.type, element=k, **common))
         keys_of[v.name] = names
-    outputs_deps = dependency_table(md.outputs, variables, keys_of)
-    initial_deps = dependency_table(md.initialUnknowns, variables, keys_of)
-    complete_dependencies(variables, outputs_deps, initial_deps)
-    experiment = md.defaultExperiment
-    step = optional_number(experiment.stepSize) if experiment is not None else None
-    return FmuInterface(path=path, model_name=md.modelName,
-                        model_identifier=md.coSimulation.modelIdentifier, fmi_version=md.fmiVersion,
-                        guid=md.guid, variables=variables, output_dependencies=outputs_deps,
-                        initial_dependencies=initial_deps, default_step=step,
-                        sha256=file_sha256(path), model_description=md)
+    return interface_of(path, md, variables, keys_of)
 
 
 # ----------------------------------------------------------------------------------------

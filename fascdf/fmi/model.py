@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
+from fascdf.files import file_sha256
+
 #: tool name of fascdf's variable annotations (fascdf_common.block_glue.ANNOTATION_TOOL)
 ANNOTATION_TOOL = "fascdf"
 
@@ -120,3 +122,19 @@ def dependency_table(unknowns: Sequence[Any], variables: dict[str, Variable],
         for key in keys(unknown.variable.name):
             table[key] = names
     return table
+
+
+def interface_of(path: Path, md: Any, variables: dict[str, Variable],
+                 keys_of: dict[str, list[str]] | None = None) -> FmuInterface:
+    """The FmuInterface of an FMU whose variables are read (either FMI version): its true
+    structure from fmpy's ModelStructure lists, the default step, the file's digest."""
+    outputs_deps = dependency_table(md.outputs, variables, keys_of)
+    initial_deps = dependency_table(md.initialUnknowns, variables, keys_of)
+    complete_dependencies(variables, outputs_deps, initial_deps)
+    experiment = md.defaultExperiment
+    step = optional_number(experiment.stepSize) if experiment is not None else None
+    return FmuInterface(path=path, model_name=md.modelName,
+                        model_identifier=md.coSimulation.modelIdentifier, fmi_version=md.fmiVersion,
+                        guid=md.guid, variables=variables, output_dependencies=outputs_deps,
+                        initial_dependencies=initial_deps, default_step=step,
+                        sha256=file_sha256(path), model_description=md)
