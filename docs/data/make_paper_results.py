@@ -15,16 +15,13 @@ Then `python docs/generate.py` puts the numbers into the docs.
 """
 from __future__ import annotations
 
-import datetime
-import json
 import os
-import platform
 import sys
 import tempfile
-from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
+from data_file import header, write
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = Path(__file__).resolve().parent / "paper_results.json"
@@ -54,7 +51,6 @@ def window_rms(times: np.ndarray, values: np.ndarray, start: float, stop: float)
 
 def main() -> int:
     sys.path.insert(0, str(ROOT))
-    from fascdf.files import atomic_write
     from fascdf.sim.locations import FMU_DIR_VARIABLE
     from fascdf.sim.master import run_system
     from fascdf.sim.results import compute_indexes
@@ -63,10 +59,8 @@ def main() -> int:
     from fascdf.tools.build.pythonfmu2 import build_all
 
     document: dict = {
-        "what": "Section 5 figures of the co-simulation (docs/results.md); written by docs/data/make_paper_results.py",
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "versions": {"python": platform.python_version(),
-                     **{name: version(name) for name in ("fascdf", "fmpy", "pythonfmu", "numpy", "scipy")}},
+        **header("Section 5 figures of the co-simulation (docs/results.md); written by docs/data/make_paper_results.py",
+                 ("fascdf", "fmpy", "pythonfmu", "numpy", "scipy")),
         "scenarios": {}, "alpha_tails": {}, "r_tails": {}, "input_hold": {},
     }
     folder = ROOT / "scenarios"
@@ -116,9 +110,7 @@ def main() -> int:
                     "hold": hold, "step": step,
                     "tail_5s_max_abs": {k: float(np.max(np.abs(errors[k][tail]))) for k in ("delta", "d1")}}
                 print(f"input_hold {hold} at {step:g} s: {document['input_hold'][f'{hold} {step:g}']}", flush=True)
-    atomic_write(OUT, json.dumps(document, indent=2) + "\n")
-    print(f"wrote {OUT}")
-    return 0
+    return write(OUT, document)
 
 
 if __name__ == "__main__":

@@ -15,16 +15,14 @@ Then `python docs/generate.py` puts the numbers into the docs.
 """
 from __future__ import annotations
 
-import datetime
 import json
-import platform
 import subprocess
 import sys
 import tempfile
-from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
+from data_file import header, write
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = Path(__file__).resolve().parent / "tool_agreement.json"
@@ -43,7 +41,6 @@ def main() -> int:
     from test_ssp import LIBCOSIM_SCRIPT
 
     from fascdf.cli import main as fascdf_main
-    from fascdf.files import atomic_write
     from fascdf.sim.master import run_system
     from fascdf.sim.results import compute_indexes
     from fascdf.sim.scenario import load_scenario
@@ -52,11 +49,9 @@ def main() -> int:
     from fascdf.tools.build.pythonfmu2 import build_all
 
     document: dict = {
-        "what": "agreement of the compiled builds and of other masters with ours; written by "
+        **header("agreement of the compiled builds and of other masters with ours; written by "
                 "docs/data/make_tool_agreement.py",
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        "versions": {"python": platform.python_version(),
-                     **{name: version(name) for name in ("fascdf", "fmpy", "numpy", "scipy", "libcosimpy")}},
+                 ("fascdf", "fmpy", "numpy", "scipy", "libcosimpy")),
         "compiled_replay": {}, "compiled_system": {}, "ssp": {},
     }
     with tempfile.TemporaryDirectory(prefix="fascdf_agreement_") as work_name:
@@ -108,9 +103,7 @@ def main() -> int:
                            "fmpy_simulate_ssp": relative(fmpy_indexes, ours),
                            "libcosim": relative(libcosim_indexes, ours)}
         print(f"ssp: {document['ssp']}", flush=True)
-    atomic_write(OUT, json.dumps(document, indent=2) + "\n")
-    print(f"wrote {OUT}")
-    return 0
+    return write(OUT, document)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from fascdf.fmi.model import (
-    FmuInterface,
-    Variable,
-    declared_choices,
-    interface_of,
-    optional_number,
-    status_name,
-)
+from fascdf.fmi.model import FmuInterface, Variable, declared_choices, interface_of, optional_number, status_name
 from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
 from fascdf.fmi.status import FmiCallError, InstanceBase
 

@@ -27,14 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from fascdf.errors import UserError
-from fascdf.fmi.model import (
-    FmuInterface,
-    Variable,
-    declared_choices,
-    interface_of,
-    optional_number,
-    status_name,
-)
+from fascdf.fmi.model import FmuInterface, Variable, declared_choices, interface_of, optional_number, status_name
 from fascdf.fmi.native import NativeEntry, NativeTransfer, function_address
 from fascdf.fmi.status import FmiCallError, InstanceBase
 
