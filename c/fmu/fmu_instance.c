@@ -296,33 +296,44 @@ void fmu_element_name(const fmu_instance *c, int scalar, char *buffer, size_t si
     }
 }
 
+/* The variable's name for a message (the element's, for an FMI 2 array element). Formatted
+   only when a check fails: on the hot path (every value of every get and set) it would cost
+   more than the check itself. */
+static const char *checked_name(const fmu_instance *c, const fmu_variable *v, int scalar, char *name,
+                                size_t size)
+{
+    if (scalar >= 0) {
+        fmu_element_name(c, scalar, name, size);
+    } else {
+        snprintf(name, size, "%s", v->name);
+    }
+    return name;
+}
+
 int fmu_check_variable(fmu_instance *c, const char *function, unsigned vr, int variable, int scalar,
                        fmu_type type, int setting)
 {
     const fmu_variable *v = &FMU_MODEL.variables[variable];
     char name[64];
-    if (scalar >= 0) {
-        fmu_element_name(c, scalar, name, sizeof name);
-    } else {
-        snprintf(name, sizeof name, "%s", v->name);
-    }
     if (v->type != type) {
-        (void)fmu_fail(c, "%s: variable %s (valueReference %u) is of type %s, not %s", function, name, vr,
-                       fmu_type_name(c, v->type), fmu_type_name(c, type));
+        (void)fmu_fail(c, "%s: variable %s (valueReference %u) is of type %s, not %s", function,
+                       checked_name(c, v, scalar, name, sizeof name), vr, fmu_type_name(c, v->type),
+                       fmu_type_name(c, type));
         return 0;
     }
     if (!setting) {
         return 1;
     }
     if (v->causality == FMU_OUTPUT || v->causality == FMU_CALCULATED_PARAMETER) {
-        (void)fmu_fail(c, "%s: variable %s (valueReference %u) is %s and cannot be set", function, name, vr,
+        (void)fmu_fail(c, "%s: variable %s (valueReference %u) is %s and cannot be set", function,
+                       checked_name(c, v, scalar, name, sizeof name), vr,
                        v->causality == FMU_OUTPUT ? "an output" : "a calculated parameter");
         return 0;
     }
     if (v->causality == FMU_PARAMETER && v->variability == FMU_FIXED
         && !(c->state & (FMU_INSTANTIATED | FMU_INITIALIZATION_MODE))) {
         (void)fmu_fail(c, "%s: parameter %s (valueReference %u) has variability \"fixed\" and cannot be "
-                       "changed after initialization", function, name, vr);
+                       "changed after initialization", function, checked_name(c, v, scalar, name, sizeof name), vr);
         return 0;
     }
     return 1;
