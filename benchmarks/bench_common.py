@@ -44,7 +44,9 @@ ROWS: dict[str, tuple[str, float]] = {
 }
 
 #: the targets of the issue
-RATIO_TARGETS = {"ssp": 0.4, "container": 1.5, "monolithic": 4.0}   # master / row <= value
+RATIO_TARGETS = {"ssp": 0.4, "container": 1.5, "monolithic": 4.0}   # master / row <= value (issue 6)
+#: issue 10: the all-Python system with fascdf's runtime and the plain-float cores
+SSP_RATIO_TARGET_RUNTIME = 0.25
 RTF_TARGET = 4.0
 RTF_TARGET_COARSE = 30.0
 COARSE_INDEX_TOLERANCE = 2e-3

@@ -15,6 +15,7 @@ from bench_common import (
     ROWS,
     RTF_TARGET,
     RTF_TARGET_COARSE,
+    SSP_RATIO_TARGET_RUNTIME,
     STEP,
     log,
     spawn,
@@ -78,6 +79,9 @@ def evaluate_targets(rows: dict[str, Any], memory_mb: float | None) -> list[dict
         value = master.get("median_wall_s") / other["median_wall_s"] if master.get("median_wall_s") and \
             other.get("median_wall_s") else None
         add(f"master time / {key} time", value, limit, "<=", other.get("error") or "")
+    ssp = rows.get("ssp", {})
+    add("master time / ssp time (issue 10)", master.get("median_wall_s") / ssp["median_wall_s"]
+        if master.get("median_wall_s") and ssp.get("median_wall_s") else None, SSP_RATIO_TARGET_RUNTIME, "<=")
     add("master real-time factor at 1e-4 s", master.get("real_time_factor"), RTF_TARGET, ">=")
     coarse = rows.get("master_1e-3", {})
     add("master real-time factor at 1e-3 s", coarse.get("real_time_factor"), RTF_TARGET_COARSE, ">=")
