@@ -4,8 +4,9 @@
 
 Runs the three Python FMUs (1e-4 s communication step, 30 s by default) in
 
-  master       our master (fascdf.sim.master.run_system) with its Python loop, recording every
-               output every step (the compiled loop is measured by benchmarks/loop_speed.py)
+  master       our master (fascdf.sim.master.run_system) as `fascdf run` runs it: its compiled
+               loop, recording every output every step
+  master_python  the same with the master's Python loop (the reference of the compiled one)
   ssp          fmpy.ssp.simulation.simulate_ssp on the exported SSP (fascdf.ssp.export_ssp)
   container    fmpy's container FMU (fmpy.container_fmu) of the same three FMUs, run with
                fmpy.simulate_fmu
@@ -20,7 +21,7 @@ parent prints a Markdown table of medians, the ratio to our master's median, the
 real-time factor, each row's index deviation from our master, the targets of the issue
 (PASS/FAIL), and writes everything as JSON (default benchmarks/results/bench-<UTC date>.json).
 
---profile adds a per-communication-step breakdown of our master's time (block numerics,
+--profile adds a per-communication-step breakdown of the Python loop's time (block numerics,
 slave wrappers, FMI calls, the master's own loop and recording, setup), each part measured
 in isolation in its own fresh interpreter.
 """
@@ -143,7 +144,7 @@ def main_parent(args: argparse.Namespace) -> int:
                     runs[key].append({"kind": key, "wall_s": None, "error": build_problems[key]})
                     continue
                 step = ROWS[key][1]
-                kind = "master" if key.startswith("master") else key
+                kind = key if key in CHILDREN else "master"   # master_1e-3: the master at another step
                 result = spawn(kind, fmu_dir, work, stop_time, step)
                 runs[key].append(result)
                 failure = f" ERROR {result['error']}" if result.get("error") else ""

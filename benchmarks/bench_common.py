@@ -36,7 +36,8 @@ CHILD_TIMEOUT = 3600.0
 
 #: rows of the table, in order: key -> (label, communication step)
 ROWS: dict[str, tuple[str, float]] = {
-    "master": ("our master (run_system)", STEP),
+    "master": ("our master (run_system, compiled loop)", STEP),
+    "master_python": ("our master, Python loop", STEP),
     "ssp": ("fmpy simulate_ssp", STEP),
     "container": ("fmpy container FMU", STEP),
     "monolithic": ("monolithic Python loop (no FMI)", STEP),

@@ -14,7 +14,15 @@ from pathlib import Path
 from typing import Any
 
 from bench_common import assemble_system
-from bench_rows import child_container, child_master, child_monolithic, child_ssp, make_cores, monolithic_run
+from bench_rows import (
+    child_container,
+    child_master,
+    child_master_python,
+    child_monolithic,
+    child_ssp,
+    make_cores,
+    monolithic_run,
+)
 
 PASSES = 5
 
@@ -272,6 +280,7 @@ def child_profile_stub(args: argparse.Namespace) -> dict[str, Any]:
 
 CHILDREN: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "master": child_master,
+    "master_python": child_master_python,
     "ssp": child_ssp,
     "container": child_container,
     "container_as_is": child_container,

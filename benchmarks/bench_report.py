@@ -159,9 +159,9 @@ def profile(fmu_dir: Path, work: Path, stop_time: float, repeats: int) -> dict[s
     stub_part = spawn("profile_stub", fmu_dir, work, stop_time, step)
     totals, no_record, setup = [], [], []
     for i in range(repeats):
-        totals.append(spawn("master", fmu_dir, work, stop_time, step))
-        no_record.append(spawn("master", fmu_dir, work, stop_time, step, record_interval=steps))
-        setup.append(spawn("master", fmu_dir, work, step, step))
+        totals.append(spawn("master_python", fmu_dir, work, stop_time, step))
+        no_record.append(spawn("master_python", fmu_dir, work, stop_time, step, record_interval=steps))
+        setup.append(spawn("master_python", fmu_dir, work, step, step))
         log(f"profile: master run {i + 1}/{repeats}: {fmt(totals[-1].get('wall_s'), '.3f')} s")
     for part in (fmi_part, stub_part, *totals, *no_record, *setup):
         if part.get("error"):

@@ -10,19 +10,29 @@ from bench_common import assemble_system, index_signals, index_values, scenario_
 
 
 def child_master(args: argparse.Namespace) -> dict[str, Any]:
+    """Our master as `fascdf run` runs it: the compiled loop where it can run the system."""
+    return _master_row(args, "auto")
+
+
+def child_master_python(args: argparse.Namespace) -> dict[str, Any]:
+    """Our master's Python loop (issue 6's master, the reference of the compiled one)."""
+    return _master_row(args, "python")
+
+
+def _master_row(args: argparse.Namespace, loop: str) -> dict[str, Any]:
     from fascdf.sim.master import run_system
     from fascdf.sim.results import compute_indexes
 
     overrides = dict(item.split("=", 1) for item in args.set or [])
     system = assemble_system(Path(args.fmu_dir), args.stop_time, args.step, args.record_interval, overrides)
     t0, c0 = time.perf_counter(), time.process_time()
-    result = run_system(system, loop="python")  # issue 6's master; the compiled loop: loop_speed.py
+    result = run_system(system, loop=loop)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"wall_s": wall, "cpu_s": cpu, "steps": result.steps_done, "simulated_s": result.steps_done * system.step,
             "indexes": compute_indexes(system, result) if result.completed else None,
             "error": None if result.completed else result.error,
             "recorded_signals": len(system.recorded), "record_interval": system.scenario.record_interval,
-            "master_internal_wall_s": result.wall_time}
+            "master_internal_wall_s": result.wall_time, "loop": result.loop}
 
 
 def child_ssp(args: argparse.Namespace) -> dict[str, Any]:
