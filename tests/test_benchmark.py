@@ -14,7 +14,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / "benchmarks" / "bench.py"
-ROWS = ("master", "ssp", "container", "monolithic", "master_1e-3")
+ROWS = ("master", "master_python", "ssp", "container", "monolithic", "master_1e-3")
 INDEXES = ("rmse_beta", "rmse_delta", "rmse_d1", "G_u")
 
 
@@ -65,11 +65,13 @@ def test_coarse_run_reports_its_index_deviations(tiny_run: tuple[dict, str]) -> 
 
 
 def test_rows_simulate_the_same_system(tiny_run: tuple[dict, str]) -> None:
-    """The monolithic loop is our master's arithmetic without FMI: the same numbers. The
-    other masters are Jacobi (O(h) apart); over 0.1 s they agree to about 1 %."""
+    """The monolithic loop and the master's Python loop are the compiled loop's arithmetic:
+    the same numbers. The other masters are Jacobi (O(h) apart); over 0.1 s they agree to
+    about 1 %."""
     rows = tiny_run[0]["rows"]
-    for k in INDEXES:
-        assert abs(rows["monolithic"]["index_deviation"][k]) < 1e-9, k
+    for key in ("monolithic", "master_python"):
+        for k in INDEXES:
+            assert abs(rows[key]["index_deviation"][k]) < 1e-9, (key, k)
     for key in ("ssp", "container"):
         if rows[key]["median_wall_s"] is None:
             continue  # an error string instead (checked above)
@@ -79,8 +81,8 @@ def test_rows_simulate_the_same_system(tiny_run: tuple[dict, str]) -> None:
 
 def test_table_and_targets_are_printed(tiny_run: tuple[dict, str]) -> None:
     document, stdout = tiny_run
-    assert "| our master (run_system) |" in stdout and "| fmpy container FMU |" in stdout
-    assert len(document["targets"]) == 7
+    assert "| our master (run_system, compiled loop) |" in stdout and "| fmpy container FMU |" in stdout
+    assert len(document["targets"]) == 8
     assert {t["status"] for t in document["targets"]} <= {"PASS", "FAIL", "n/a"}
     for t in document["targets"]:
         assert f"| {t['target']} |" in stdout
