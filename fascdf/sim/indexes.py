@@ -94,7 +94,10 @@ def evaluate_array(expression: str, signals: Mapping[str, np.ndarray], dt: float
         raise IndexExpressionError(f"{expression!r}: {ast.dump(node)[:40]}... is not allowed in an index "
                                    f"(use signals, numbers, dt, + - * / **, {', '.join(FUNCTIONS)}, last)")
 
-    return walk(_parse(expression))
+    # A division by zero or an overflow gives inf or nan, which the callers report (an index
+    # without a finite value is a warning in metrics.json): no numpy warning on the console.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return walk(_parse(expression))
 
 
 def last_seconds(node: ast.Call, walk: Callable[[ast.AST], np.ndarray | float], dt: float,
