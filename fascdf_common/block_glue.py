@@ -256,6 +256,17 @@ class BlockBehaviour(NativeStepMixin):
         """Add what pythonfmu leaves out (each FMI version's glue defines it)."""
         raise NotImplementedError
 
+    # pythonfmu's default FMU state holds the variables only, not the numerical core (the
+    # plant's and the observer's states live there): a host that restored it would go on
+    # from a state that never was. The model descriptions say
+    # canGetAndSetFMUstate = false; a host that calls anyway gets an Error that says why.
+    def _get_fmu_state(self) -> Any:
+        raise RuntimeError(f"{self.modelName} has no FMU states (canGetAndSetFMUstate is false): its "
+                           "numerical core's state is not in its variables")
+
+    def _set_fmu_state(self, state: Any) -> None:
+        self._get_fmu_state()
+
     def _getter_for(self, name: str) -> Callable[[], Any]:
         values = self.values
         return lambda: values[name]

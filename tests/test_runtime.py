@@ -238,3 +238,29 @@ def test_runtime_is_thread_safe_across_instances(fmu_paths: dict[str, Path], tmp
     for instance in instances:
         instance.free()
     assert first == second == alone
+
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_fmu_states_are_refused_with_an_error_not_saved_half(fmu_paths: dict[str, Path], fmu3_dir: Path,
+                                                             tmp_path: Path, version: int) -> None:
+    """The blocks declare canGetAndSetFMUstate = false: pythonfmu's default state would hold
+    the variables without the core's state. A host that asks anyway gets Error and a message,
+    and can free the instance."""
+    from compiled_support import initialise, open_block
+    from fmpy import read_model_description
+    from fmpy.fmi1 import FMICallException
+
+    for name in ("Manipulator", "CdfObserver", "FasController"):
+        path = fmu_paths[name] if version == 2 else fmu3_dir / f"{name}.fmu"
+        assert read_model_description(str(path)).coSimulation.canGetAndSetFMUstate is False
+        instance = open_block(path, tmp_path, name)
+        try:
+            initialise(instance, {})
+            with pytest.raises(FMICallException) as failure:
+                instance._fmu.getFMUstate() if version == 2 else instance._fmu.getFMUState()
+            assert failure.value.status == FMI_ERROR
+            assert any("RuntimeError: " + name + " has no FMU states (canGetAndSetFMUstate is false)" in m
+                       for m in instance.messages), instance.messages
+        finally:
+            instance.free()
