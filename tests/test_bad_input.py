@@ -83,7 +83,7 @@ def test_model_exchange_only(paper: Path, fmu_dir: Path, tmp_path: Path, capsys:
     ('"plant.y -> observer.y"', '"observer.u -> plant.u"', ("connections[0]", "is an input, not an output")),
     ('"controller.u -> plant.u",', '"controller.u -> plant.u", "observer.y_dot_hat -> plant.u",',
      ("connections[6]", "already connected")),
-    ("step = 1e-4", "step = -1e-4", ("experiment.step", "must be > 0")),
+    ("step = 1e-4", "step = -1e-4", ("experiment.step", "must be finite and > 0")),
     ("step = 1e-4", "step = 7e-4", ("experiment.step", "whole number")),
     ("stop_time = 30.0", "stop_time = -1.0", ("experiment.stop_time", "not after start time")),
     ("[experiment]", "[experimnt]", ("experimnt", "unknown section")),
@@ -104,7 +104,10 @@ def test_malformed_scenarios(paper: Path, capsys: pytest.CaptureFixture, old: st
 
 @pytest.mark.parametrize("override, needles", [
     ("controller.u=1", ("controller.u", "is an output, it cannot be set")),
-    ("observer.nope=1", ("observer.nope", "no variable 'nope'")),
+    ("observer.nope=1", ("observer.nope", "no variable 'nope'", "its parameters and inputs are y, u, alpha")),
+    ("observer.alpah=1", ("observer.alpah", "no variable 'alpah'", "did you mean alpha?")),
+    ("observer.L[1]=1", ("observer.L[1]", "is a calculatedParameter, it cannot be set")),
+    ("alpha=1", ("'alpha' is not of the form component.variable", "e.g. observer.alpha=3")),
     ("nobody.alpha=1", ("nobody.alpha", "unknown component")),
     ("observer.alpha=abc", ("observer.alpha", "not a valid Real")),
     ("observer.q=2.5", ("observer.q", "not a valid Integer")),
@@ -132,6 +135,25 @@ def test_array_element_override_reaches_the_fmu(paper: Path, tmp_path: Path, cap
 def test_bad_cli_stop_time(paper: Path, capsys: pytest.CaptureFixture) -> None:
     code, err = run_cli(["explain", str(paper), "--stop-time", "1.00005", "--step", "1e-4"], capsys)
     assert_one_clear_line(code, err, "--stop-time/--step", "whole number")
+
+
+@pytest.mark.parametrize("step, needles", [
+    ("inf", ("experiment.step", "must be finite and > 0, got inf")),
+    ("0", ("experiment.step", "must be finite and > 0, got 0.0")),
+    ("1e-9", ("experiment.step", "2000000000 steps with", "GiB, more than half of this machine's",
+              "use a larger step")),
+])
+def test_steps_that_cannot_run_are_one_line_before_any_folder(paper: Path, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture, step: str,
+                                                              needles: tuple[str, ...]) -> None:
+    """A too small step once ran out of memory allocating the recording, after the results folder
+    was made; now it is bad input, and nothing is written."""
+    out = tmp_path / "out"
+    code, err = run_cli(["run", str(paper), "--out", str(out), "--quiet", "--stop-time", "2", f"--step={step}"],
+                        capsys)
+    assert_one_clear_line(code, err, "--stop-time/--step", *needles)
+    assert not out.exists() and not (tmp_path / "out.incomplete").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
 
 
 def test_unconnected_input_is_a_warning(paper: Path, capsys: pytest.CaptureFixture) -> None:

@@ -201,6 +201,17 @@ def test_plot_refuses_an_incomplete_run(fmu_dir: Path, tmp_path: Path, capsys: p
     assert "did not complete (diverged)" in capsys.readouterr().err
 
 
+def test_plot_of_a_missing_or_a_sweep_folder_says_which(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["plot", str(tmp_path / "nosuch")]) == 2
+    assert f"{tmp_path / 'nosuch'}: no such folder" in capsys.readouterr().err
+    sweep = tmp_path / "a_sweep"
+    sweep.mkdir()
+    (sweep / "runs.csv").write_text("run_id,status\n")
+    assert main(["plot", str(sweep)]) == 2
+    err = capsys.readouterr().err
+    assert "is a sweep's folder (runs.csv)" in err and "fascdf sweep-plot" in err
+
+
 # -- the console ------------------------------------------------------------------------------------
 def test_progress_is_a_plain_line_when_piped() -> None:
     stream = io.StringIO()  # not a terminal

@@ -127,6 +127,20 @@ def test_a_newer_complete_run_replaces_the_whole_folder(paper: Path, complete: t
     assert json.loads((out / "metrics.json").read_text())["run"]["steps_done"] == 500
 
 
+def test_a_complete_run_says_when_an_older_incomplete_one_is_still_beside_it(
+        paper: Path, complete: tuple[Path, dict[str, str]], capsys: pytest.CaptureFixture) -> None:
+    out, _ = complete
+    assert main(["run", str(paper), "--out", str(out), "--quiet", "--step", "1e-2", "--stop-time", "5",
+                 "--set", "controller.r=2000"]) == 1
+    capsys.readouterr()
+    partial = out.with_name("out.incomplete")
+    partial_metrics = (partial / "metrics.json").read_text()
+    assert main(["run", str(paper), "--out", str(out), *SHORT, "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert f"note: {partial.absolute()} holds an older run that did not complete" in err
+    assert (partial / "metrics.json").read_text() == partial_metrics  # kept: it is the user's to delete
+
+
 def test_a_folder_fascdf_did_not_write_is_never_replaced(paper: Path, tmp_path: Path,
                                                          capsys: pytest.CaptureFixture) -> None:
     mine = tmp_path / "documents"
@@ -299,7 +313,11 @@ def test_compare_refuses_incomplete_runs_and_warns_on_other_grids(paper: Path, t
     assert "did not complete (diverged" in err and "pass --incomplete" in err and "Traceback" not in err
     assert main(["compare", str(a), str(incomplete), "--incomplete"]) == 0
     out = capsys.readouterr().out
-    assert "B (diverged)" in out and re.search(r"rmse_beta +\S+ +n/a +n/a", out)
+    # B's partial indexes, over the steps it did (as many as metrics.json holds), marked
+    partial = json.loads((incomplete / "metrics.json").read_text())
+    assert partial["rmse_beta"] is None and partial["run"]["partial_indexes"]["rmse_beta"] > 0
+    assert re.search(r"rmse_beta +\S+ +{:.6g} ".format(partial["run"]["partial_indexes"]["rmse_beta"]), out), out
+    assert "B*" in out and "broken.incomplete (diverged at t = " in out and "indexes over the steps it did" in out
     assert main(["compare", str(a), str(b)]) == 0
     captured = capsys.readouterr()
     assert "warning: the runs differ in step (0.0001 s vs 0.001 s)" in captured.err

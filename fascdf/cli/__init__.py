@@ -1,4 +1,5 @@
-"""Command line: fascdf build | run | check | plot | compare | explain | scenarios | export-ssp | sweep | rig-emulator.
+"""Command line: fascdf build | run | check | plot | compare | explain | scenarios | export-ssp | sweep | sweep-plot
+| rig-emulator.
 
 Exit codes: 0 done; 1 a run failed or diverged, or an expectation failed; 2 bad input (one
 line naming the file, the field and the fix; nothing was run or written); 130 Ctrl-C;

@@ -1,7 +1,8 @@
 """`fascdf compare A B`: the indexes of two runs side by side, as Section 5.2 compares the cases.
 
-Refuses a run that did not complete (its indexes are those of part of a run) unless
---incomplete is given, and then marks it; warns when the runs differ in start, stop or step
+Refuses a run that did not complete unless --incomplete is given; then it shows that run's
+partial indexes (over the steps it did, `run.partial_indexes` in its metrics.json) and marks
+them with the time the run reached; warns when the runs differ in start, stop or step
 (the indexes are then not like for like) and names the parameters and FMUs that differ.
 """
 from __future__ import annotations
@@ -17,9 +18,10 @@ from fascdf.errors import UserError
 def _differences(a: dict[str, Any], b: dict[str, Any]) -> tuple[list[str], list[str]]:
     """(warnings: start, stop, step, record interval; notes: scenario, parameters, FMUs)."""
     warnings = []
-    for key, unit in (("start_time", " s"), ("stop_time", " s"), ("step", " s"), ("record_interval", "")):
+    for key, label, unit in (("start_time", "start time", " s"), ("reached", "end time reached", " s"),
+                             ("step", "step", " s"), ("record_interval", "record interval", "")):
         if a.get(key) != b.get(key):
-            warnings.append(f"the runs differ in {key.replace('_', ' ')} ({a.get(key)}{unit} vs {b.get(key)}{unit}): "
+            warnings.append(f"the runs differ in {label} ({a.get(key):g}{unit} vs {b.get(key):g}{unit}): "
                             "the indexes are not over the same samples")
     notes = []
     if a.get("scenario") != b.get("scenario"):
@@ -49,13 +51,18 @@ def command_compare(args: argparse.Namespace) -> int:
         if status != "completed" and not args.incomplete:
             raise UserError(folder, "run.status", f"this run did not complete ({status}: {run.get('error')}); its "
                             "indexes are those of part of a run", "compare complete runs, or pass --incomplete")
-        labels.append("" if status == "completed" else f" ({status})")
+        run["reached"] = run.get("start_time", 0.0) + run.get("steps_done", 0) * run.get("step", 0.0)
+        if status != "completed":
+            document.update(run.get("partial_indexes") or {})
+        labels.append("" if status == "completed" else
+                      f" ({status} at t = {run['reached']:g} s: indexes over the steps it did)")
     a, b = documents
     warnings, notes = _differences(a["run"], b["run"])
     for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
     keys = [k for k in a if k != "run" and k in b]
-    print(f"{'index':>12}  {'A' + labels[0]:>12}  {'B' + labels[1]:>12}  {'A vs B':>9}")
+    print(f"{'index':>12}  {'A' + ('*' if labels[0] else ''):>12}  {'B' + ('*' if labels[1] else ''):>12}  "
+          f"{'(A-B)/B':>9}")
     for key in keys:
         va, vb = a[key], b[key]
         numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (va, vb))
@@ -63,16 +70,18 @@ def command_compare(args: argparse.Namespace) -> int:
         text_a = f"{va:>12.6g}" if isinstance(va, (int, float)) else f"{'n/a':>12}"
         text_b = f"{vb:>12.6g}" if isinstance(vb, (int, float)) else f"{'n/a':>12}"
         print(f"{key:>12}  {text_a}  {text_b}  {change:>9}")
-    print(f"A = {args.dir_a}, B = {args.dir_b}; the change is (A - B) / B, as Section 5.2 compares the cases")
+    print(f"A = {args.dir_a}{labels[0]}, B = {args.dir_b}{labels[1]}; the change is (A - B) / B, as Section 5.2 "
+          "compares the cases")
     for note in notes:
         print(f"  {note}")
     return 0
 
 
 def add_compare_command(sub: argparse._SubParsersAction) -> None:
-    compare = sub.add_parser("compare", help="compare the indexes of two runs (percent change)")
+    compare = sub.add_parser("compare", help="compare the indexes of two runs: (A - B) / B in percent")
     compare.add_argument("dir_a", metavar="A", help="results folder of run A (written by `fascdf run`)")
     compare.add_argument("dir_b", metavar="B", help="results folder of run B")
     compare.add_argument("--incomplete", action="store_true",
-                         help="also compare runs that did not complete (marked in the table)")
+                         help="also compare runs that did not complete: their indexes over the steps they did, "
+                              "marked in the table")
     compare.set_defaults(func=command_compare)

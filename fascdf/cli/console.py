@@ -55,7 +55,9 @@ def realtime_summary(stats: dict[str, Any] | None) -> str | None:
 
 
 def index_lines(indexes: dict[str, float | None]) -> list[str]:
-    return [f"{key:>12} = {value:.6g}" if value is not None else f"{key:>12} = n/a" for key, value in indexes.items()]
+    width = max([12, *map(len, indexes)])
+    return [f"{key:>{width}} = {value:.6g}" if value is not None else f"{key:>{width}} = n/a"
+            for key, value in indexes.items()]
 
 
 def speed_line(steps_done: int, step: float, wall_time: float) -> str:

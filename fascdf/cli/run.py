@@ -128,8 +128,11 @@ def command_run(args: argparse.Namespace) -> int:
         finally:
             close()
         indexes = compute_indexes(system, result) if result.completed else dict.fromkeys(system.scenario.indexes)
+        document = metrics_document(system, result, indexes)
+        if not result.completed:  # over the steps done only: never where a result's indexes stand
+            document["run"]["partial_indexes"] = compute_indexes(system, result)
         write_signals_csv(staging / "signals.csv", result)
-        write_metrics(staging / "metrics.json", metrics_document(system, result, indexes))
+        write_metrics(staging / "metrics.json", document)
         if result.completed and not args.no_figures:
             write_figures(staging / "figures", system, result)
     except KeyboardInterrupt as interrupt:  # a second Ctrl-C, or SIGTERM while the results were written
@@ -149,6 +152,9 @@ def command_run(args: argparse.Namespace) -> int:
             print(pacing, file=sys.stderr)
         return console.exit_code(result.status, result.signal_number)
     place = folder.publish()
+    if folder.incomplete.exists():
+        print(f"note: {folder.incomplete} holds an older run that did not complete; delete it when it is no "
+              "longer needed", file=sys.stderr)
     if not args.quiet:
         for line in console.index_lines(indexes):
             print(line)

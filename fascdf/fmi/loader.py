@@ -16,8 +16,10 @@ def read_interface(path: Path, where: str, field_name: str) -> FmuInterface:
     from fmpy import read_model_description
 
     if not path.is_file():
-        raise UserError(where, field_name, f"FMU file {path} does not exist",
-                        "run `fascdf build` or fix the path (relative to the scenario file)")
+        fix = ("fix the path (relative to the current folder)" if where == "--swap" else
+               "run `fascdf build`, or fix the path (relative to the scenario file; {fmus}/NAME.fmu is the "
+               "project's build)")
+        raise UserError(where, field_name, f"FMU file {path} does not exist", fix)
     if not zipfile.is_zipfile(path):
         raise UserError(where, field_name, f"{path} is not an FMU (not a zip archive)", "give a .fmu file")
     try:

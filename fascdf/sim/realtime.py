@@ -45,10 +45,11 @@ def summary_line(statistics: dict[str, Any]) -> str:
     on_time = statistics["on_time_fraction"]
     share = f"{on_time:.2%} on time" if on_time is not None else "no steps"
     return (f"real time x{statistics['factor']:g}: {share} ({statistics['late_steps']} of {steps} steps late, "
-            f"{statistics['overruns']} overruns); lateness p99 {statistics['p99_lateness_s'] * 1e6:.1f} us "
-            f"(late steps: {statistics['p99_lateness_of_late_steps_s'] * 1e6:.1f} us), "
-            f"max {statistics['max_lateness_s'] * 1e6:.1f} us; {statistics['achieved_rate_hz']:.6g} Hz "
-            f"of {statistics['target_rate_hz']:.6g} Hz")
+            f"{statistics['overruns']} of them by more than a period); lateness p99 "
+            f"{statistics['p99_lateness_s'] * 1e6:.1f} us over all steps, "
+            f"{statistics['p99_lateness_of_late_steps_s'] * 1e6:.1f} us over the late ones, "
+            f"max {statistics['max_lateness_s'] * 1e6:.1f} us; stepping at {statistics['achieved_rate_hz']:.6g} Hz "
+            f"of {statistics['target_rate_hz']:.6g} Hz (the loop alone: the real-time factor also counts the setup)")
 
 
 class Pacer:

@@ -111,6 +111,11 @@ def read_metrics(folder: Path) -> dict[str, Any]:
     try:
         document = json.loads(path.read_text())
     except FileNotFoundError:
+        if not Path(folder).is_dir():
+            raise UserError(folder, "", "no such folder", "give a folder written by `fascdf run`") from None
+        if (Path(folder) / "runs.csv").is_file():
+            raise UserError(folder, "", "is a sweep's folder (runs.csv), not a run's",
+                            "use `fascdf sweep-plot` for a sweep, or give one run's folder") from None
         raise UserError(path, "", "no metrics.json here", "give a folder written by `fascdf run`") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise UserError(path, "", f"not readable JSON ({error})", "rerun `fascdf run`") from None

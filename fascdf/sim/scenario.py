@@ -101,8 +101,9 @@ class Scenario:
 def split_reference(text: str, where: str, field_name: str) -> tuple[str, str]:
     match = REFERENCE.match(text) if isinstance(text, str) else None
     if not match:
+        example = "observer.alpha=3" if where == "--set" else "plant.y"
         raise UserError(where, field_name, f"{text!r} is not of the form component.variable",
-                        "write e.g. plant.y")
+                        f"write e.g. {example}")
     return match.group(1), match.group(2)
 
 
@@ -310,8 +311,12 @@ def _figures(items: Any, where: str) -> list[dict[str, Any]]:
 
 def check_time_grid(start: float, stop: float, step: float, where: str) -> int:
     """Number of communication steps; the stop time must be a whole number of steps."""
-    if not step > 0.0:
-        raise UserError(where, "experiment.step", f"must be > 0, got {step}", "give a positive step, e.g. 1e-4")
+    if not (step > 0.0 and math.isfinite(step)):
+        raise UserError(where, "experiment.step", f"must be finite and > 0, got {step}",
+                        "give a positive step, e.g. 1e-4")
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise UserError(where, "experiment.stop_time", f"start and stop time must be finite, got {start} and {stop}",
+                        "give finite times in seconds")
     if not stop > start:
         raise UserError(where, "experiment.stop_time", f"stop time {stop} is not after start time {start}",
                         "make stop_time > start_time")

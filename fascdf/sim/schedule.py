@@ -55,8 +55,11 @@ class Schedule:
             lines.append(f"  {i}. {name}: " + "; ".join(parts))
         lines.append("Connections:")
         for link in self.links:
-            delay = "0 steps (same step, Gauss-Seidel)" if link.direct else "held from t_k (zero-order hold)"
+            delay = "0 steps (same step, Gauss-Seidel)" if link.direct else "held from t_k"
             lines.append(f"  {link.connection}: {delay}: {link.reason}")
+        if any(not link.direct for link in self.links):
+            lines.append("  (held from t_k: the master sets the value at t_k once for the step; how an FMU uses it "
+                         "within the step, e.g. the observer's input_hold, is the FMU's own)")
         lines.append("Initialisation (fmi2GetReal after fmi2SetReal is allowed there): "
                      + " -> ".join(self.init_order) + ", then every input takes its source's initial value")
         return "\n".join(lines)

@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,8 +96,45 @@ def _variable(interfaces: dict[str, FmuInterface], component: str, variable: str
     var = interfaces[component].variables.get(variable)
     if var is None:
         raise UserError(where, field, f"{component} has no variable {variable!r}",
-                        "see `fascdf explain` or the FMU's modelDescription.xml")
+                        unknown_variable_fix(interfaces[component], variable))
     return var
+
+
+def unknown_variable_fix(interface: FmuInterface, variable: str) -> str:
+    """The fix for a variable name the FMU does not have: the names closest to it, or the
+    names that can be set."""
+    names = list(interface.variables)
+    close = difflib.get_close_matches(variable, names, n=3, cutoff=0.6)
+    if close:
+        return f"did you mean {' or '.join(close)}? (all variables: the FMU's modelDescription.xml)"
+    settable = [n for n, v in interface.variables.items() if v.causality in SETTABLE]
+    shown = ", ".join(settable[:12]) + (", ..." if len(settable) > 12 else "")
+    return f"its parameters and inputs are {shown} (all variables: the FMU's modelDescription.xml)"
+
+
+def a_or_an(word: str) -> str:
+    """'an input', 'a calculatedParameter'."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+#: at most this share of the machine's memory for the recording buffers
+RECORDING_MEMORY_SHARE = 0.5
+
+
+def check_recording_size(steps: int, interval: int, signals: int, where: str) -> None:
+    """The recording buffers (time and every recorded signal, float64) must fit in memory:
+    a too small step is one line before anything runs, not a MemoryError after."""
+    rows = steps // interval + 1
+    needed = rows * (signals + 1) * 8
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > RECORDING_MEMORY_SHARE * total:
+        gib = 1024.0 ** 3
+        raise UserError(where, "experiment.step", f"{steps} steps with {signals} signals recorded every "
+                        f"{interval} step(s) need {needed / gib:.3g} GiB, more than half of this machine's "
+                        f"{total / gib:.3g} GiB", "use a larger step, fewer record.signals or a larger record.interval")
 
 
 def parse_overrides(items: list[str]) -> dict[str, str]:
@@ -127,7 +166,7 @@ def swap_problems(scenario: Scenario, name: str, interface: FmuInterface) -> lis
         if var is None:
             problems.append(f"parameter {key} does not exist")
         elif var.causality not in SETTABLE:
-            problems.append(f"{key} is an {var.causality}, not a parameter")
+            problems.append(f"{key} is {a_or_an(var.causality)}, not a parameter")
     for c in scenario.connections:
         for end, wanted in ((c.source, "output"), (c.target, "input")):
             if end[0] != name:
@@ -136,7 +175,7 @@ def swap_problems(scenario: Scenario, name: str, interface: FmuInterface) -> lis
             if var is None:
                 problems.append(f"{wanted} {end[1]} (in {c}) does not exist")
             elif var.causality != wanted:
-                problems.append(f"{end[1]} (in {c}) is an {var.causality}, not an {wanted}")
+                problems.append(f"{end[1]} (in {c}) is {a_or_an(var.causality)}, not {a_or_an(wanted)}")
     return problems
 
 
@@ -171,7 +210,7 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
             field = f"components.{name}.parameters.{key}"
             var = _variable(interfaces, name, key, where, field)
             if var.causality not in SETTABLE:
-                raise UserError(where, field, f"{name}.{key} is an {var.causality}, it cannot be set",
+                raise UserError(where, field, f"{name}.{key} is {a_or_an(var.causality)}, it cannot be set",
                                 "set parameters or inputs only")
             parameters[name][key] = coerce_value(var, value, where, field)
     typed_overrides: dict[str, Any] = {}
@@ -179,7 +218,7 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
         component, variable = split_reference(key, "--set", key)
         var = _variable(interfaces, component, variable, "--set", key)
         if var.causality not in SETTABLE:
-            raise UserError("--set", key, f"{key} is an {var.causality}, it cannot be set",
+            raise UserError("--set", key, f"{key} is {a_or_an(var.causality)}, it cannot be set",
                             "set parameters or inputs only")
         typed = coerce_value(var, value, "--set", key)
         parameters[component][variable] = typed
@@ -194,6 +233,8 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     h = scenario.step if step is None else step
     steps = check_time_grid(start, stop, h, where if stop_time is None and step is None else "--stop-time/--step")
     recorded = _recorded_signals(scenario, interfaces, where)
+    check_recording_size(steps, scenario.record_interval, len(recorded),
+                         where if stop_time is None and step is None else "--stop-time/--step")
     _check_expressions(scenario, interfaces, recorded, where)
     for key in scenario.divergence_bounds:
         component, variable = split_reference(key, where, f"divergence.bounds.{key}")
@@ -248,10 +289,12 @@ def _check_connections(connections: list[Connection], interfaces: dict[str, FmuI
         src = _variable(interfaces, *c.source, where, field)
         dst = _variable(interfaces, *c.target, where, field)
         if src.causality != "output":
-            raise UserError(where, field, f"source {c.source[0]}.{c.source[1]} is an {src.causality}, not an output",
+            raise UserError(where, field,
+                            f"source {c.source[0]}.{c.source[1]} is {a_or_an(src.causality)}, not an output",
                             "connect an output to an input")
         if dst.causality != "input":
-            raise UserError(where, field, f"target {c.target[0]}.{c.target[1]} is an {dst.causality}, not an input",
+            raise UserError(where, field,
+                            f"target {c.target[0]}.{c.target[1]} is {a_or_an(dst.causality)}, not an input",
                             "connect an output to an input")
         if src.type != dst.type:
             raise UserError(where, field, f"type mismatch: {src.type} output to {dst.type} input")

@@ -45,7 +45,7 @@ def prepare(spec: SweepSpec) -> Prepared:
     """Load and check the scenario and every swept variable and value. Raises UserError."""
     from fascdf.files import file_sha256
     from fascdf.sim.scenario import load_scenario, resolve_scenario, split_reference
-    from fascdf.sim.system import SETTABLE, assemble, coerce_value
+    from fascdf.sim.system import SETTABLE, a_or_an, assemble, coerce_value, unknown_variable_fix
 
     if spec.n_random < 0:
         raise UserError("--random", str(spec.n_random), "must be >= 1")
@@ -80,9 +80,9 @@ def prepare(spec: SweepSpec) -> Prepared:
         var = interfaces[component].variables.get(variable)
         if var is None:
             raise UserError(option, text, f"{component} has no variable {variable!r}",
-                            "see `fascdf explain` or the FMU's modelDescription.xml")
+                            unknown_variable_fix(interfaces[component], variable))
         if var.causality not in SETTABLE:
-            raise UserError(option, text, f"{name} is an {var.causality}, it cannot be set",
+            raise UserError(option, text, f"{name} is {a_or_an(var.causality)}, it cannot be set",
                             "sweep parameters or inputs")
         if numeric and var.type != "Real":
             raise UserError(option, text, f"{name} is {var.type}; normal/uniform/lognormal need a Real variable",
