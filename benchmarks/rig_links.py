@@ -115,11 +115,11 @@ def free_running(emulator: EmulatorProcess, rate: float, seconds: float) -> dict
     calls: list[float] = []
     error = None
     done = 0
-    pacer = Pacer(h)
+    pacer = Pacer(h, steps)
     try:
         link.configure(dict(DEFAULT_CONFIG), 0.0)
         link.step_free(0.0, h, 0.0)     # untimed: the first command starts the rig; this step waits for it
-        pacer = Pacer(h)
+        pacer = Pacer(h, steps)
         for k in range(steps):
             pacer.wait_for(k)
             start = time.perf_counter()

@@ -213,35 +213,38 @@ def rig_links_advice() -> str:
         rate = result["highest_rate_99pct_on_time_hz"]
         return "no rate measured" if rate is None else f"{rate:g} Hz"
 
-    kept_fast = any(x["free"][f"{r:g}"]["on_time_fraction_median"] >= 0.99
-                    for r in document["settings"]["rates_hz"] if r >= 1000 for x in (udp, opcua))
     ratio = opcua["lockstep"]["round_trip_median_ms"] / udp["lockstep"]["round_trip_median_ms"]
     u_lock, o_lock = udp["lockstep"], opcua["lockstep"]
+    top = max(document["settings"]["rates_hz"])
+
+    def lockstep_pace(steps_per_s: float, step: float) -> str:
+        return "faster" if steps_per_s * step > 1.0 else "slower"
+
     lines = [
         "The paper's rig closes its loop at 1e-4 s (10 kHz) on the real-time target; the host link only",
         f"supervises it. Measured above with load average {loads[0]:.1f} to {loads[1]:.1f} (a quieter machine "
         "does better, a busier one worse):",
         "",
         "- **The fast loop stays on the rig's real-time target.** UDP's lockstep round trip is small",
-        f"  ({sig(u_lock['round_trip_median_ms'], 2)} ms median), so a deterministic lockstep co-simulation at the "
-        "paper's 1e-4 s",
-        "  works, at less than real time for the whole system; free-running, "
-        f"{'only some rates' if kept_fast else 'no rate'} from 1 kHz up kept 99 %",
-        "  of its steps on time here.",
-        "- **UDP** suits lockstep at any step size and free-running at a few hundred Hz on a busy machine",
-        f"  ({on_time(udp, 100)} on time at 100 Hz, {on_time(udp, 250)} at 250 Hz, {on_time(udp, 500)} at 500 Hz "
-        f"here; 99 % up to {best(udp)}).",
-        "  It has no security: loopback or a closed lab network.",
+        f"  ({sig(u_lock['round_trip_median_ms'], 2)} ms median, {u_lock['unpaced_steps_per_s']:.0f} steps per "
+        "second for the link alone), so a deterministic lockstep",
+        f"  co-simulation at the paper's 1e-4 s runs {lockstep_pace(u_lock['unpaced_steps_per_s'], 1e-4)} than "
+        "real time on the link's side, before the rest of the system's work;",
+        f"  free-running, the highest rate measured is {top:g} Hz, so a host link at the rig's 10 kHz was not "
+        "shown here.",
+        f"- **UDP** suits lockstep at any step size and free-running up to {best(udp)} here",
+        f"  ({on_time(udp, 100)} on time at 100 Hz, {on_time(udp, 1000)} at 1 kHz, {on_time(udp, top)} at "
+        f"{top:g} Hz). It has no security: loopback or a closed lab network.",
         f"- **OPC UA** costs about {ratio:.0f} times UDP's lockstep round trip "
         f"({sig(o_lock['round_trip_median_ms'], 2)} ms median, {sig(o_lock['round_trip_p99_ms'], 2)} ms p99;",
-        f"  {o_lock['unpaced_steps_per_s']:.0f} lockstep steps per second), so lockstep at 1e-3 s runs slower than "
-        "real time (still the",
-        f"  simulation's numbers); free-running it kept 99 % of its steps on time up to {best(opcua)} "
-        f"({on_time(opcua, 250)} at 250 Hz,",
-        f"  {on_time(opcua, 500)} at 500 Hz). It suits what the paper's host link does: supervision at up to "
-        f"{best(opcua)} (set points,",
-        "  monitoring, parameters) over a standard, secured link, against a rig whose own controller runs the fast "
-        "loop.",
+        f"  {o_lock['unpaced_steps_per_s']:.0f} lockstep steps per second), so lockstep at 1e-3 s runs "
+        f"{lockstep_pace(o_lock['unpaced_steps_per_s'], 1e-3)} than real time",
+        "  on the link's side (with the simulation's numbers either way); free-running it kept 99 % of its steps "
+        f"on time up to {best(opcua)}",
+        f"  ({on_time(opcua, 500)} at 500 Hz, {on_time(opcua, 1000)} at 1 kHz). It suits what the paper's host "
+        f"link does: supervision at up to {best(opcua)}",
+        "  (set points, monitoring, parameters) over a standard, secured link, against a rig whose own controller "
+        "runs the fast loop.",
     ]
     return "\n".join(lines) + "\n"
 

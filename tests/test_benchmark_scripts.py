@@ -1,0 +1,59 @@
+"""The other benchmark scripts run end to end on tiny settings and write their JSON: structure
+and the numbers' sanity only, never timings (the machine the tests run on is shared). A
+script that nobody can rerun is not a benchmark; bench.py and loop_speed.py have their own
+test files."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run_script(name: str, out: Path, *arguments: str, timeout: float = 600) -> dict[str, Any]:
+    done = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name), *arguments, "--out", str(out)],
+                          capture_output=True, text=True, timeout=timeout, cwd=str(ROOT), check=False)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+def test_rig_links_measures_both_links(tmp_path: Path) -> None:
+    document = run_script("rig_links.py", tmp_path / "rig.json", "--repeats", "1", "--steps", "50",
+                          "--seconds", "0.1", "--rates", "50")
+    assert set(document["results"]) == {"udp", "opcua"}
+    for link, result in document["results"].items():
+        lockstep = result["lockstep"]
+        assert lockstep["round_trip_median_ms"] > 0 and lockstep["unpaced_steps_per_s"] > 0, link
+        assert len(lockstep["runs"]) == 1 and lockstep["runs"][0]["round_trip"]["count"] == 50, link
+        free = result["free"]["50"]
+        assert free["failures"] == 0 and free["runs"][0]["steps"] == 5, (link, free)
+        assert 0.0 <= free["on_time_fraction_median"] <= 1.0, link
+
+
+def test_runtime_calls_times_both_runtimes(tmp_path: Path) -> None:
+    document = run_script("runtime_calls.py", tmp_path / "calls.json", "--repeats", "1", "--calls", "200")
+    runtimes = {row["runtime"] for row in document["rows"]}
+    assert {"fascdf", "pythonfmu"} <= runtimes
+    for row in document["rows"]:
+        assert set(row["median_us"]) >= {"set", "doStep", "get", "step"}, row["fmu"]
+        assert all(value == value for value in row["median_us"].values()), row  # no NaN
+    assert document["table"].startswith("| FMU (sizes of) | runtime |")
+
+
+def test_core_speed_times_the_three_cores(tmp_path: Path) -> None:
+    document = run_script("core_speed.py", tmp_path / "cores.json", "--stop-time", "0.05", "--repeats", "1")
+    assert document["steps"] == 500 and document["table_markdown"].startswith("|")
+
+
+@pytest.mark.slow
+def test_sweep_throughput_runs_both_kinds_of_blocks(tmp_path: Path) -> None:
+    document = run_script("sweep_throughput.py", tmp_path / "sweep.json", "--runs", "2", "--compiled-runs", "2",
+                          "--step", "1e-2")
+    assert [(r["blocks"], r["workers"]) for r in document["rows"]] == [
+        ("pythonfmu", 1), ("pythonfmu", 2), ("compiled", 1), ("compiled", 2)]
+    assert all(r["runs"] == 2 and r["runs_per_minute"] > 0 for r in document["rows"])
