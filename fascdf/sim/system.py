@@ -231,10 +231,10 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     start = scenario.start_time
     stop = scenario.stop_time if stop_time is None else stop_time
     h = scenario.step if step is None else step
-    steps = check_time_grid(start, stop, h, where if stop_time is None and step is None else "--stop-time/--step")
+    grid_where = where if stop_time is None and step is None else "--stop-time/--step"
+    steps = check_time_grid(start, stop, h, grid_where)
     recorded = _recorded_signals(scenario, interfaces, where)
-    check_recording_size(steps, scenario.record_interval, len(recorded),
-                         where if stop_time is None and step is None else "--stop-time/--step")
+    check_recording_size(steps, scenario.record_interval, len(recorded), grid_where)
     _check_expressions(scenario, interfaces, recorded, where)
     for key in scenario.divergence_bounds:
         component, variable = split_reference(key, where, f"divergence.bounds.{key}")
