@@ -164,17 +164,16 @@ static inline int contract_check_experiment(const char *function, double start, 
                                             char *message, size_t size)
 {
     char text[2][32];
+    if (isfinite(start) && !(stop_defined && !(stop >= start)))
+        return 1;
+    /* the numbers are formatted only for a message: formatting them is costly on every call */
     fmu_format_double(start, text[0], sizeof text[0]);
     fmu_format_double(stop, text[1], sizeof text[1]);
-    if (!isfinite(start)) {
+    if (!isfinite(start))
         snprintf(message, size, "%s: startTime must be finite, got %s", function, text[0]);
-        return 0;
-    }
-    if (stop_defined && !(stop >= start)) {
+    else
         snprintf(message, size, "%s: stopTime (%s) must be >= startTime (%s)", function, text[1], text[0]);
-        return 0;
-    }
-    return 1;
+    return 0;
 }
 
 /* A step from t by h when the previous one ended at `expected`: (4) and a positive, finite h. */
@@ -182,29 +181,26 @@ static inline int contract_check_step(const char *function, double expected, dou
                                       double stop, char *message, size_t size)
 {
     char text[4][32];
+    const int t_finite = isfinite(t), h_valid = h > 0.0 && isfinite(h), continues = contract_close(t, expected);
+    const int past_stop = stop_defined && t + h > stop && !contract_close(t + h, stop);
+    if (t_finite && h_valid && continues && !past_stop)
+        return 1;
+    /* the numbers are formatted only for a message: a doStep must not pay for it (the loop's profile) */
     fmu_format_double(t, text[0], sizeof text[0]);
     fmu_format_double(h, text[1], sizeof text[1]);
     fmu_format_double(expected, text[2], sizeof text[2]);
     fmu_format_double(stop, text[3], sizeof text[3]);
-    if (!isfinite(t)) {
+    if (!t_finite)
         snprintf(message, size, "%s: currentCommunicationPoint must be finite, got %s", function, text[0]);
-        return 0;
-    }
-    if (!(h > 0.0) || !isfinite(h)) {
+    else if (!h_valid)
         snprintf(message, size, "%s: communicationStepSize must be finite and > 0, got %s", function, text[1]);
-        return 0;
-    }
-    if (!contract_close(t, expected)) {
+    else if (!continues)
         snprintf(message, size, "%s: currentCommunicationPoint = %s, but the previous step ended at %s "
                  "(a step must start where the last one ended)", function, text[0], text[2]);
-        return 0;
-    }
-    if (stop_defined && t + h > stop && !contract_close(t + h, stop)) {
+    else
         snprintf(message, size, "%s: the step from %s by communicationStepSize = %s ends after the stop time %s",
                  function, text[0], text[1], text[3]);
-        return 0;
-    }
-    return 1;
+    return 0;
 }
 
 /* An FMI 2 status query (fmi2GetStatus, fmi2GetRealStatus, ...) of `kind` (fmi2StatusKind)
