@@ -67,18 +67,24 @@ def test_the_loop_itself_stops_before_its_next_step(compiled_trees: dict[int, Pa
     from fascdf.sim.scenario import load_scenario
     from fascdf.sim.system import assemble
 
+    # Without pacing the compiled loop runs the paper's 30 s in about 0.26 s, so that run would end
+    # before the timer fires: 300 s (about 3 s here) outlasts it on a machine twice as fast.
     system = assemble(load_scenario(compiled_trees[2] / "scenarios" / "paper_sim_d2_c.toml"), {},
-                      60.0 if realtime else 30.0, 0.01 if realtime else None, None)
+                      60.0 if realtime else 300.0, 0.01 if realtime else None, None)
     signalled: list[float] = []
+    initialised = threading.Event()
 
     def interrupt() -> None:
-        time.sleep(1.5)
+        # from the FMUs' initialisation on (setting up a 300 s run's recording takes a while on a
+        # loaded machine, and a signal before the loop holds its handler is Python's KeyboardInterrupt)
+        initialised.wait(timeout=60)
+        time.sleep(0.5)
         signalled.append(time.monotonic())
         os.kill(os.getpid(), signal.SIGINT)
 
     timer = threading.Thread(target=interrupt, daemon=True)
     timer.start()
-    result = run_system(system, realtime=realtime)
+    result = run_system(system, realtime=realtime, on_initialised=initialised.set)
     latency = time.monotonic() - signalled[0]
     timer.join()
     print(f"realtime {realtime}: stopped {latency:.3f} s after SIGINT, {result.steps_done} steps done")
