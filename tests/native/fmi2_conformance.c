@@ -7,7 +7,7 @@
 #include <stdarg.h>
 
 #include "fmi2Functions.h"
-#include "conformance.h"
+#include "conformance_sequences.h"
 
 static struct {
     fmi2InstantiateTYPE *Instantiate;
@@ -183,7 +183,7 @@ static const NamedSequence FMI2_SEQUENCES[] = {
 };
 
 int main(int argc, char **argv) {
-    if (argc < 8) return run_sequences(argc, argv, &api, FMI2_SEQUENCES, 3);
+    if (argc < 8) return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI2_SEQUENCES, 3);
     void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!library) {
         fprintf(stderr, "dlopen failed: %s\n", dlerror());
@@ -202,5 +202,6 @@ int main(int argc, char **argv) {
     LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetBooleanStatus) LOAD(GetFMUstate) LOAD(GetDirectionalDerivative) LOAD(Terminate) LOAD(Reset)
     LOAD(FreeInstance)
 #undef LOAD
-    return run_sequences(argc, argv, &api, FMI2_SEQUENCES, sizeof FMI2_SEQUENCES / sizeof FMI2_SEQUENCES[0]);
+    return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI2_SEQUENCES,
+                         sizeof FMI2_SEQUENCES / sizeof FMI2_SEQUENCES[0]);
 }

@@ -6,7 +6,7 @@
 #include <dlfcn.h>
 
 #include "fmi3Functions.h"
-#include "conformance.h"
+#include "conformance_sequences.h"
 
 static struct {
     fmi3InstantiateCoSimulationTYPE *InstantiateCoSimulation;
@@ -163,7 +163,7 @@ static const NamedSequence FMI3_SEQUENCES[] = {
 };
 
 int main(int argc, char **argv) {
-    if (argc < 8) return run_sequences(argc, argv, &api, FMI3_SEQUENCES, 3);
+    if (argc < 8) return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI3_SEQUENCES, 3);
     void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!library) {
         fprintf(stderr, "dlopen failed: %s\n", dlerror());
@@ -181,5 +181,6 @@ int main(int argc, char **argv) {
     LOAD(SetFloat64) LOAD(GetFloat64) LOAD(SetInt32) LOAD(GetInt32) LOAD(SetString) LOAD(GetFMUState) LOAD(GetDirectionalDerivative)
     LOAD(Terminate) LOAD(Reset) LOAD(FreeInstance)
 #undef LOAD
-    return run_sequences(argc, argv, &api, FMI3_SEQUENCES, sizeof FMI3_SEQUENCES / sizeof FMI3_SEQUENCES[0]);
+    return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI3_SEQUENCES,
+                         sizeof FMI3_SEQUENCES / sizeof FMI3_SEQUENCES[0]);
 }
