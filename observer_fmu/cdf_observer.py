@@ -147,6 +147,19 @@ def hold_discretisation(A: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
     return exp_block[:n, :n], exp_block[:n, n:2 * n], exp_block[:n, 2 * n:]
 
 
+def check_propagator(alpha: float | None, h: float, matrices: tuple[np.ndarray, ...]) -> None:
+    """A range guard on the discretisation (Ad, B0, B1) of one period h: every entry finite.
+
+    A gain that is finite can still make (F - L C) h overflow for a long period (L grows as
+    alpha^n); the estimates would then be NaN from the first step on.
+    """
+    if all(np.all(np.isfinite(m)) for m in matrices):
+        return
+    what = "the gain L" if alpha is None else f"alpha = {alpha!r}"
+    raise ObserverDesignError(f"{what} with the step h = {h!r} s gives a non-finite propagator exp((F - L C) h); "
+                              f"choose a smaller alpha or a shorter step")
+
+
 @dataclass(frozen=True)
 class ObserverDesign:
     """The continuous-time observer (23) for one system (m, W, S) and one gain L."""
@@ -245,6 +258,7 @@ class SampledCdfObserver:
         self.h = float(h)
         self.input_hold = check_input_hold(input_hold)
         self.Ad, self.B0, self.B1 = hold_discretisation(design.error_matrix, self.h)
+        check_propagator(design.alpha, self.h, (self.Ad, self.B0, self.B1))
         self.state = np.zeros(design.n) if initial_state is None else np.asarray(initial_state, float).copy()
         if self.state.shape != (design.n,):
             raise ObserverDesignError(f"initial state must have {design.n} entries")
@@ -348,8 +362,10 @@ class ManipulatorObserver:
         """Discretise for the period h (exactly, see hold_discretisation); the state is kept."""
         if not (math.isfinite(h) and h > 0.0):
             raise ObserverDesignError(f"sampling period h must be positive, got {h}")
+        matrices = hold_discretisation(self.design.error_matrix, float(h))
+        check_propagator(self.design.alpha, float(h), matrices)  # before anything changes
         self.h = float(h)
-        self.bind_discretisation(*hold_discretisation(self.design.error_matrix, self.h))
+        self.bind_discretisation(*matrices)
 
     def bind_discretisation(self, Ad: np.ndarray, B0: np.ndarray, B1: np.ndarray) -> None:
         """Fold (Ad, B0, B1) of one sampling period into the kernels (tests pass other ones)."""

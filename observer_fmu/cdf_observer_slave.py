@@ -43,7 +43,7 @@ class CdfObserver(TableBlock, BlockSlave):
             raise ParameterError(str(error)) from None
         for k, name in enumerate(GAINS):
             self.values[name] = float(design.L[k]) if k < design.n else 0.0
-        return dict(params=params, W=W, S=S, L=design.L, input_hold=hold)
+        return dict(params=params, W=W, S=S, alpha=alpha, input_hold=hold)  # the core places the same L
 
     def configure(self) -> None:
         self._build = self._design()

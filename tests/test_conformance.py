@@ -1,9 +1,9 @@
 """The FMI contract, the same for every FMU the build writes: a scripted native host
-(tests/native/fmi2_conformance.c, fmi3_conformance.c on the sequences of conformance.h) runs
+(tests/native/fmi2_conformance.c, fmi3_conformance.c on the sequences of conformance_sequences.h) runs
 the same call sequences on each of the 13 FMUs (the three blocks and RigInterface with
 fascdf's pythonfmu runtime, FMI 2; the three blocks, FMI 3; the compiled twins, FMI 2 and 3)
 and requires the status the standard gives each call (where it leaves a choice: the one
-c/fmu/fmi_state_table.h documents) and the same statuses, and values, from both twins.
+c/fmu/fmi_contract.h documents) and the same statuses, and values, from both twins.
 
 The hosts dlopen the binaries (RTLD_NOW | RTLD_LOCAL) with no Python of their own, one
 process per FMU, every sequence on fresh instances; a crash shows as missing sequences.
@@ -22,6 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 
@@ -38,7 +39,7 @@ BLOCKS = ("Manipulator", "CdfObserver", "FasController")
 
 _I = [OK]                    # an instance
 _INIT = [OK, OK, OK]         # enter, the start values, exit
-#: What the standard requires of each sequence (conformance.h), both versions.
+#: What the standard requires of each sequence (conformance_sequences.h), both versions.
 COMMON = {
     "normal_run": _I + _INIT + [OK, OK] * 3 + [OK, OK],
     "get_in_instantiated": _I + [ERROR],
@@ -63,15 +64,17 @@ COMMON = {
     "huge_step": _I + _INIT + [OK],
     "wrong_token_and_fmu_state": [ERROR] + _I + _INIT + [ERROR],
     "free_in_every_state": _I + _I + [OK] + _I + _INIT + [OK],
+    "instance_names": [ERROR, ERROR, ERROR, OK],  # NULL, "", " \t": no instance; " a name "
+    "debug_logging": _I + [OK, OK, OK, ERROR, ERROR] + _I + [ERROR] + _I + [ERROR],
+    "empty_requests": _I + _INIT + [OK, OK, ERROR, ERROR] + _I + [ERROR],
+    "unsupported_call": _I + _INIT + [ERROR, ERROR, OK],
+    "start_time": _I + _INIT + [ERROR] + _I + _INIT + [OK],
 }
 OWN = {
-    2: {"unsupported_call": _I + _INIT + [ERROR, ERROR, OK],
-        "setup_experiment": _I + [ERROR] + _I + _INIT + [ERROR] + _I + [OK, OK, OK, OK, ERROR]
-                            + _I + [OK, OK, OK, OK, OK],
+    2: {"setup_experiment": _I + [ERROR] + _I + _INIT + [ERROR],
         "status_queries": _I + [ERROR] + _I + _INIT + [OK, OK, OK, DISCARD, DISCARD, ERROR] + _I + _INIT + [ERROR]},
-    3: {"unsupported_call": _I + _INIT + [ERROR, ERROR, OK],
-        "values_and_time": _I + _INIT + [ERROR] + _I + _INIT + [ERROR] + _I + [ERROR],
-        "step_results": _I + _INIT + [OK, ERROR] + _I + [OK, OK, OK, ERROR] + _I + [OK, OK, OK, OK]},
+    3: {"values_and_time": _I + _INIT + [ERROR] + _I + _INIT + [ERROR] + _I + [ERROR],
+        "step_results": _I + _INIT + [OK, ERROR]},
 }
 #: Where a block's numbers make the standard's answer differ: a plant step of 1e6 s would take
 #: more internal steps than the cap (plant_fmu, c/manipulator), so it is refused at once.
@@ -226,6 +229,56 @@ def test_a_gain_that_overflows_fails_initialisation_in_both_twins(hosts: dict[in
                               only=("bad_parameter",))
         assert run.statuses["bad_parameter"] == COMMON["bad_parameter"], (kind, run.stderr[-2000:])
         assert "alpha = 1e+300 gives a non-finite observer gain L; choose a smaller alpha" in run.stderr, kind
+
+
+#: alpha whose gain L is finite (its largest entry ~ alpha^4 = 1e160) while exp((F - L C) h) of the
+#: step comes out non-finite in both twins' matrix exponentials (measured on the paper's model, q = 2:
+#: SciPy's expm gives finite ones up to alpha ~ 1e30 at h = 1e-3, the compiled la_expm up to ~3e6)
+HUGE_GAIN_ALPHA = "1e40"
+PROPAGATOR_MESSAGE = ("alpha = 1e+40 with the step h = 0.001 s gives a non-finite propagator exp((F - L C) h); "
+                      "choose a smaller alpha or a shorter step")
+
+
+def test_the_observer_core_refuses_a_non_finite_propagator() -> None:
+    """The pure module: the gain is finite, the discretisation of the step is not."""
+    from paper_loop import PAPER_S as S
+    from paper_loop import PAPER_W as W
+
+    from fascdf_common.manipulator import ManipulatorParameters
+    from observer_fmu.cdf_observer import (
+        ManipulatorObserver,
+        ObserverDesignError,
+        SampledCdfObserver,
+        check_propagator,
+        design_observer,
+    )
+
+    design = design_observer(2, W, S, alpha=float(HUGE_GAIN_ALPHA))
+    assert np.all(np.isfinite(design.L)) and np.max(np.abs(design.L)) > 1e150
+    with pytest.raises(ObserverDesignError, match=re.escape(PROPAGATOR_MESSAGE)):
+        ManipulatorObserver(ManipulatorParameters(), W, S, h=1e-3, alpha=float(HUGE_GAIN_ALPHA))
+    with pytest.raises(ObserverDesignError, match="non-finite propagator"):
+        SampledCdfObserver(design, lambda y: np.zeros(2), lambda y: 1.0, h=1e-3)
+    check_propagator(2.0, 1e-3, (np.eye(2), np.zeros((2, 2))))  # finite: no error
+    with pytest.raises(ObserverDesignError, match="^the gain L with the step h = 0.5 s"):
+        check_propagator(None, 0.5, (np.eye(2), np.array([[0.0, np.inf]])))
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_propagator_that_overflows_is_an_error_of_the_first_step_in_both_twins(
+        hosts: dict[int, Path], python_dirs: dict[int, Path], compiled_dirs: dict[int, Path], tmp_path: Path,
+        version: int) -> None:
+    """The step size is known only at the first doStep, so that is where the propagator is
+    checked: an Error naming alpha, the step and the fix, the instance then in the Error state
+    (before: a Discard of NaN estimates from the compiled twin, an exception from the Python one)."""
+    for kind, fmu in (("python", python_dirs[version] / "CdfObserver.fmu"),
+                      ("compiled", compiled_dirs[version] / "CdfObserverC.fmu")):
+        arguments = host_arguments(fmu, tmp_path / kind, "CdfObserver", {"alpha": HUGE_GAIN_ALPHA})
+        run = run_conformance(hosts[version], arguments, python_env() if kind == "python" else None,
+                              only=("normal_run",))
+        assert run.statuses["normal_run"] == _I + _INIT + [OK, ERROR] + [ERROR, ERROR] * 2 + [OK, ERROR], (
+            kind, run.stderr[-2000:])
+        assert PROPAGATOR_MESSAGE in run.stderr, (kind, run.stderr[-2000:])
 
 
 def test_rig_interface_without_a_rig_is_an_error_and_says_so(hosts: dict[int, Path], fmu_dir: Path,

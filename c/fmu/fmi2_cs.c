@@ -77,13 +77,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     fmu_instance *c;
+    char reason[160];
     (void)fmuResourceLocation; /* the FMU has no resources */
     (void)visible;             /* and no user interface */
     if (functions == NULL) {
         return NULL;
     }
-    if (instanceName == NULL || instanceName[0] == '\0') {
-        log_instantiation_error(functions, instanceName, "missing instance name");
+    if (!contract_check_instance_name(instanceName, reason, sizeof reason)) {
+        log_instantiation_error(functions, instanceName != NULL ? instanceName : "", "%s", reason);
         return NULL;
     }
     if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {

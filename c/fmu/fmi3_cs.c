@@ -60,8 +60,8 @@ fmi3Instance fmi3_new_instance(const char *function, fmi3String instanceName, fm
 {
     fmu_instance *c;
     char text[512];
-    if (instanceName == NULL || instanceName[0] == '\0') {
-        fmi3_log_without_instance(instanceEnvironment, logMessage, function, "missing instance name");
+    if (!contract_check_instance_name(instanceName, text, sizeof text)) {
+        fmi3_log_without_instance(instanceEnvironment, logMessage, function, text);
         return NULL;
     }
     if (instantiationToken == NULL || strcmp(instantiationToken, FMU_TOKEN) != 0) {

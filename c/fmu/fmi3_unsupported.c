@@ -50,18 +50,6 @@ FMI3_DEFINE_REFUSED_TYPE(Int64)
 FMI3_DEFINE_REFUSED_TYPE(UInt64)
 FMI3_DEFINE_REFUSED_TYPE(Boolean)
 
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
-{
-    (void)values;
-    return fmi3_refuse_type(instance, "fmi3GetClock", vr, nvr, "Clock", 0);
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
-{
-    (void)values;
-    return fmi3_refuse_type(instance, "fmi3SetClock", vr, nvr, "Clock", 1);
-}
-
 /* --- FMU state ------------------------------------------------------------------------ */
 
 /* fmi3GetFMUState, fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize,

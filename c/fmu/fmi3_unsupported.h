@@ -27,7 +27,8 @@
  *                               const fmi3ValueReference vr[], size_t nvr, const char *type, int setting);
  * FMI3_DEFINE_TYPES_NEITHER_HAS defines them for the types that neither the compiled blocks
  * (Float64, Int32, String) nor pythonfmu3 slaves (Float64, Int32, Int64, UInt64, Boolean,
- * String) have.
+ * String) have, Clock included. Both answer them alike (c/fmu/fmi_contract.h, choice 9): an
+ * empty request (nvr = 0) is OK in a state that allows the get or set, anything else an Error.
  */
 #ifndef FASCDF_FMI3_UNSUPPORTED_H
 #define FASCDF_FMI3_UNSUPPORTED_H
@@ -188,7 +189,22 @@
         return fmi3_refuse_type(instance, "fmi3SetBinary", vr, nvr, "Binary", 1);                                  \
     }
 
+/* The same for Clock, whose values have no count. */
+#define FMI3_DEFINE_REFUSED_CLOCK                                                                                  \
+    fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])   \
+    {                                                                                                              \
+        (void)values;                                                                                              \
+        return fmi3_refuse_type(instance, "fmi3GetClock", vr, nvr, "Clock", 0);                                    \
+    }                                                                                                              \
+    fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,                      \
+                            const fmi3Clock values[])                                                              \
+    {                                                                                                              \
+        (void)values;                                                                                              \
+        return fmi3_refuse_type(instance, "fmi3SetClock", vr, nvr, "Clock", 1);                                    \
+    }
+
 #define FMI3_DEFINE_TYPES_NEITHER_HAS                                                                              \
+    FMI3_DEFINE_REFUSED_CLOCK                                                                                      \
     FMI3_DEFINE_REFUSED_TYPE(Float32)                                                                              \
     FMI3_DEFINE_REFUSED_TYPE(Int8)                                                                                 \
     FMI3_DEFINE_REFUSED_TYPE(UInt8)                                                                                \

@@ -41,6 +41,13 @@
  *   (6) Directional derivatives are answered once the block is configured: by a Model
  *       Exchange instance after initialisation (not in InitializationMode, for the same
  *       reason); the Co-Simulation interface declares them not provided and refuses them.
+ *   (7) An instance name that is NULL, empty or only white space (the standards require a
+ *       name and leave the FMU's answer open) is refused: instantiation returns NULL after
+ *       logging why.
+ *   (8) fmiXSetDebugLogging with a category the FMU does not list (or a NULL one) is an Error
+ *       (the Reference FMUs' choice) and changes no category; nCategories = 0 sets them all.
+ *   (9) A get or set of a type no variable has succeeds for nValueReferences = 0 (an empty
+ *       request is a valid call) and is an Error otherwise.
  */
 #ifndef FASCDF_FMI_CONTRACT_H
 #define FASCDF_FMI_CONTRACT_H
@@ -49,6 +56,7 @@
 #include <math.h> /* isfinite (a macro) */
 #include <stddef.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "fmu_text.h" /* fmu_format_double: numbers as Python prints them, as the Python twins do */
 
@@ -201,6 +209,60 @@ static inline int contract_check_step(const char *function, double expected, dou
         snprintf(message, size, "%s: the step from %s by communicationStepSize = %s ends after the stop time %s",
                  function, text[0], text[1], text[3]);
     return 0;
+}
+
+/* The instance name of fmi2Instantiate / fmi3Instantiate...: FMI 2 (2.1.5) and FMI 3 require a
+   non-NULL name with at least one character that is not white space, and leave what an FMU does
+   with another one open: both layers refuse it, (7). 1 if the name is one, else 0 with the
+   reason (without the function's name: the layers' instantiation messages name it). */
+static inline int contract_check_instance_name(const char *name, char *message, size_t size)
+{
+    const char *p;
+    for (p = name; p != NULL && *p != '\0'; ++p) {
+        if (*p != ' ' && *p != '\t' && *p != '\n' && *p != '\v' && *p != '\f' && *p != '\r')
+            return 1;
+    }
+    snprintf(message, size, "instanceName is %s; give a name with at least one character that is not white space "
+             "(FMI 2 and FMI 3 require one)", name == NULL ? "NULL" : *name == '\0' ? "empty" : "only white space");
+    return 0;
+}
+
+/* The log categories of every fascdf FMU, as its modelDescription.xml lists them (the compiled
+   blocks' and pythonfmu's and pythonfmu3's defaults alike), in the order of the statuses. */
+#define CONTRACT_LOG_CATEGORY_COUNT 5
+static const char *const CONTRACT_LOG_CATEGORIES[CONTRACT_LOG_CATEGORY_COUNT] = {
+    "logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll"};
+
+/* The index of a log category in CONTRACT_LOG_CATEGORIES, or -1. */
+static inline int contract_log_category(const char *category)
+{
+    int k;
+    for (k = 0; category != NULL && k < CONTRACT_LOG_CATEGORY_COUNT; ++k) {
+        if (strcmp(category, CONTRACT_LOG_CATEGORIES[k]) == 0)
+            return k;
+    }
+    return -1;
+}
+
+/* fmiXSetDebugLogging's categories, (8): every one must be one of CONTRACT_LOG_CATEGORIES (an
+   unknown one is an Error, as in the Reference FMUs), checked before any is applied. */
+static inline int contract_check_log_categories(const char *function, size_t n, const char *const categories[],
+                                                char *message, size_t size)
+{
+    size_t k;
+    if (n > 0 && categories == NULL) {
+        snprintf(message, size, "%s: argument categories is NULL, but nCategories = %lu", function, (unsigned long)n);
+        return 0;
+    }
+    for (k = 0; k < n; ++k) {
+        if (contract_log_category(categories[k]) < 0) {
+            snprintf(message, size, "%s: unknown log category '%s'; this FMU's categories are logStatusWarning, "
+                     "logStatusDiscard, logStatusError, logStatusFatal and logAll", function,
+                     categories[k] != NULL ? categories[k] : "(null)");
+            return 0;
+        }
+    }
+    return 1;
 }
 
 /* An FMI 2 status query (fmi2GetStatus, fmi2GetRealStatus, ...) of `kind` (fmi2StatusKind)

@@ -21,11 +21,7 @@
 #include "fmu_layer.h"
 #include "fmu_text.h"
 
-#define LOG_ALL (FMU_LOG_CATEGORIES - 1)
-
-const char *const FMU_LOG_CATEGORY_NAMES[FMU_LOG_CATEGORIES] = {
-    "logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll",
-};
+#define LOG_ALL (FMU_LOG_CATEGORIES - 1) /* CONTRACT_LOG_CATEGORIES: the statuses', then logAll */
 
 double *fmu_reals(fmu_instance *c, int variable)
 {
@@ -93,7 +89,7 @@ static void log_va(fmu_instance *c, fmu_status status, const char *format, va_li
         length = 0;
     }
     vsnprintf(c->message + length, sizeof c->message - (size_t)length, format, args);
-    c->emit(c, status, FMU_LOG_CATEGORY_NAMES[index], c->message);
+    c->emit(c, status, CONTRACT_LOG_CATEGORIES[index], c->message);
 }
 
 void fmu_log(fmu_instance *c, fmu_status status, const char *format, ...)
@@ -372,36 +368,22 @@ void fmu_values_changed(fmu_instance *c)
 fmu_status fmu_set_debug_logging(fmu_instance *c, const char *function, int logging_on, size_t n,
                                  const char *const categories[])
 {
+    char message[256];
     size_t k;
     int index;
     if (c == NULL || !fmu_allowed(c, function, FMU_ANY_STATE)) {
         return FMU_ERROR;
     }
+    if (!contract_check_log_categories(function, n, categories, message, sizeof message)) {
+        return fmu_fail(c, "%s", message); /* all checked first: no partial change */
+    }
     if (n == 0) {
         for (index = 0; index < FMU_LOG_CATEGORIES; ++index) {
             c->category_on[index] = logging_on != 0;
         }
-        return FMU_OK;
-    }
-    if (categories == NULL) {
-        return fmu_fail(c, "%s: NULL categories array", function);
-    }
-    for (k = 0; k < n; ++k) { /* check all first: no partial change */
-        int known = 0;
-        for (index = 0; index < FMU_LOG_CATEGORIES && categories[k] != NULL; ++index) {
-            known |= strcmp(categories[k], FMU_LOG_CATEGORY_NAMES[index]) == 0;
-        }
-        if (!known) {
-            return fmu_fail(c, "%s: unknown log category '%s'", function,
-                            categories[k] != NULL ? categories[k] : "(null)");
-        }
     }
     for (k = 0; k < n; ++k) {
-        for (index = 0; index < FMU_LOG_CATEGORIES; ++index) {
-            if (strcmp(categories[k], FMU_LOG_CATEGORY_NAMES[index]) == 0) {
-                c->category_on[index] = logging_on != 0;
-            }
-        }
+        c->category_on[contract_log_category(categories[k])] = logging_on != 0;
     }
     return FMU_OK;
 }

@@ -151,6 +151,4 @@ fmu_status fmu_me_directional_derivative(fmu_instance *c, const char *function, 
 /* A function the FMU does not support (its capability flag is false): Error with a message. */
 fmu_status fmu_not_supported(fmu_instance *c, const char *function, const char *why);
 
-extern const char *const FMU_LOG_CATEGORY_NAMES[FMU_LOG_CATEGORIES];
-
 #endif

@@ -94,7 +94,7 @@ typedef enum {
     FMU_CONTINUOUS_TIME_MODE = CONTRACT_CONTINUOUS_TIME_MODE /* Model Exchange */
 } fmu_state;
 
-#define FMU_LOG_CATEGORIES 5
+#define FMU_LOG_CATEGORIES CONTRACT_LOG_CATEGORY_COUNT /* CONTRACT_LOG_CATEGORIES, in that order */
 typedef struct fmu_instance fmu_instance;
 
 struct fmu_instance {

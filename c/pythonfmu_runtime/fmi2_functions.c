@@ -52,7 +52,8 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
-    Instance *instance = instance_new(instanceName, 2, functions ? functions->componentEnvironment : NULL,
+    Instance *instance = instance_new("fmi2Instantiate", instanceName, 2,
+                                      functions ? functions->componentEnvironment : NULL,
                                       functions ? (void (*)(void))functions->logger : NULL, log_to_host,
                                       loggingOn == fmi2True);
     if (!instance) return NULL;

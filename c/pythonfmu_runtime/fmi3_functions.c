@@ -35,8 +35,8 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables, (void)intermediateUpdate;
-    Instance *instance = instance_new(instanceName, 3, instanceEnvironment, (void (*)(void))logMessage,
-                                      log_to_host, loggingOn);
+    Instance *instance = instance_new("fmi3InstantiateCoSimulation", instanceName, 3, instanceEnvironment,
+                                      (void (*)(void))logMessage, log_to_host, loggingOn);
     if (!instance) return NULL;
     char *resources = NULL;
     if (eventModeUsed) {
@@ -173,9 +173,3 @@ FMI3_DEFINE_UNSUPPORTED(fmi3GetVariableDependencies, "the model description list
                          fmi3DependencyKind dependencyKinds[], size_t nDependencies),
                         (void)dependent, (void)elementIndicesOfDependent, (void)independents,
                         (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies)
-FMI3_DEFINE_UNSUPPORTED(fmi3GetClock, NO_EVENT_MODE,
-                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[]),
-                        (void)vr, (void)nvr, (void)values)
-FMI3_DEFINE_UNSUPPORTED(fmi3SetClock, NO_EVENT_MODE,
-                        (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[]),
-                        (void)vr, (void)nvr, (void)values)

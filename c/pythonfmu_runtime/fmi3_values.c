@@ -1,6 +1,7 @@
 /* FMI 3 values: get/set of the types pythonfmu3 slaves have (Float64, Int32, Int64, UInt64,
  * Boolean, String; arrays serialised row-major, nValues in all), FMU states. */
 #define _GNU_SOURCE
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -92,14 +93,17 @@ ACCESSORS(UInt64, UINT64)
 ACCESSORS(Boolean, BOOLEAN)
 ACCESSORS(String, STRING)
 
-/* Types no pythonfmu3 slave has (the stubs of c/fmu/fmi3_unsupported.h): an error, whatever
-   was asked. */
+/* Types no pythonfmu3 slave has (the stubs of c/fmu/fmi3_unsupported.h), as the compiled blocks
+   answer them (fmi_contract.h, choice 9): an empty request is a valid call, anything else an Error. */
 static fmi3Status fmi3_refuse_type(fmi3Instance c, const char *function, const fmi3ValueReference vr[], size_t nvr,
                                    const char *type, int setting) {
-    (void)vr, (void)nvr, (void)type, (void)setting;
-    INSTANCE(function, ANY_STATE)
-    slave_log(&instance->slave, SLAVE_ERROR, "%s: pythonfmu3 slaves have no variables of this type", function);
-    return fmi3Error;
+    INSTANCE(function, setting ? CAN_SET : CAN_GET)
+    char message[256];
+    if (nvr == 0) return fmi3OK;
+    if (vr == NULL) snprintf(message, sizeof message, "%s: NULL value reference array", function);
+    else snprintf(message, sizeof message, "%s: value reference %u: pythonfmu3 slaves have no %s variables", function,
+                  vr[0], type);
+    return (fmi3Status)instance_fail(instance, message);
 }
 
 FMI3_DEFINE_TYPES_NEITHER_HAS

@@ -6,8 +6,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-Instance *instance_new(const char *name, int fmi_version, void *host_environment,
+Instance *instance_new(const char *function, const char *name, int fmi_version, void *host_environment,
                        void (*host_logger)(void), SlaveLogFunction log, int logging_on) {
+    char reason[160];
     Instance *instance = calloc(1, sizeof *instance);
     if (!instance) return NULL;
     instance->name = strdup(name ? name : "");
@@ -17,6 +18,11 @@ Instance *instance_new(const char *name, int fmi_version, void *host_environment
     instance->slave.log = log;
     instance->slave.log_context = instance;
     instance->slave.logging_on = logging_on;
+    if (instance->name && !contract_check_instance_name(name, reason, sizeof reason)) {
+        slave_log(&instance->slave, SLAVE_ERROR, "%s: %s", function, reason); /* as the compiled blocks refuse it */
+        free(instance->name);
+        instance->name = NULL;
+    }
     if (!instance->name) {
         instance_free(instance);
         return NULL;
@@ -66,6 +72,18 @@ int instance_allowed(Instance *instance, const char *function, unsigned states) 
              contract_state_name(instance->fmi_version, instance->state));
     instance_fail(instance, message);
     return 0;
+}
+
+int instance_set_debug_logging(Instance *instance, const char *function, int logging_on, size_t n,
+                               const char *const categories[]) {
+    char message[256];
+    if (!contract_check_log_categories(function, n, categories, message, sizeof message))
+        return instance_fail(instance, message);
+    for (size_t k = 0; k < n; k++) {
+        if (contract_log_category(categories[k]) == CONTRACT_LOG_CATEGORY_COUNT - 1) n = 0; /* logAll */
+    }
+    if (n == 0) instance->slave.logging_on = logging_on;
+    return SLAVE_OK;
 }
 
 int instance_fail(Instance *instance, const char *message) {

@@ -44,8 +44,9 @@ typedef struct {
 } Instance;
 
 /* A new instance (state 0 until instance_start) whose slave logs through `log` with the
- * instance as context; NULL if out of memory. */
-Instance *instance_new(const char *name, int fmi_version, void *host_environment,
+ * instance as context; NULL if out of memory, or (after logging why, for `function`) if
+ * `name` is no instance name (fmi_contract.h, choice 7). */
+Instance *instance_new(const char *function, const char *name, int fmi_version, void *host_environment,
                        void (*host_logger)(void), SlaveLogFunction log, int logging_on);
 
 /* Check the token, join or start Python and create the slave from the FMU's resources folder
@@ -58,6 +59,12 @@ void instance_free(Instance *instance);
 
 /* 0 (after logging why) if `function` may not be called in the instance's state. */
 int instance_allowed(Instance *instance, const char *function, unsigned states);
+
+/* fmiXSetDebugLogging (fmi_contract.h, choice 8): the categories checked; messages with
+ * status OK reach the host while logAll is on (nCategories = 0: every category). SLAVE_OK, or
+ * SLAVE_ERROR after instance_fail. */
+int instance_set_debug_logging(Instance *instance, const char *function, int logging_on, size_t n,
+                               const char *const categories[]);
 
 /* Log `message` as an Error, enter the Error state and return SLAVE_ERROR. */
 int instance_fail(Instance *instance, const char *message);
@@ -95,10 +102,9 @@ int instance_finish(Instance *instance, int status, State next);
     }                                                                                                            \
     fmiX##Status fmiX##SetDebugLogging(InstanceType c, fmiX##Boolean loggingOn, size_t nCategories,              \
                                        const fmiX##String categories[]) {                                        \
-        (void)nCategories, (void)categories;                                                                     \
         INSTANCE(#fmiX "SetDebugLogging", ALLOWED(SET_DEBUG_LOGGING))                                            \
-        instance->slave.logging_on = loggingOn == fmiX##True;                                                    \
-        return fmiX##OK;                                                                                         \
+        return (fmiX##Status)instance_set_debug_logging(instance, #fmiX "SetDebugLogging", loggingOn == fmiX##True, \
+                                                        nCategories, (const char *const *)categories);          \
     }                                                                                                            \
     fmiX##Status fmiX##ExitInitializationMode(InstanceType c) {                                                  \
         INSTANCE(#fmiX "ExitInitializationMode", INITIALIZATION_MODE)                                            \

@@ -144,11 +144,18 @@ fmu_status model_do_step(fmu_instance *c, double t, double h)
     if (!fmu_inputs_finite(c, t)) {
         return FMU_DISCARD;
     }
-    if (!o->discretised) {
-        ob_reset(o, *fmu_reals(c, V_y));
-        ob_discretise(o, h);
-    } else if (!same_step(o->h, h)) { /* a new step size keeps the estimate and the last sample */
-        ob_discretise(o, h);
+    if (!o->discretised || !same_step(o->h, h)) { /* a new step size keeps the estimate and the last sample */
+        if (!o->discretised) {
+            ob_reset(o, *fmu_reals(c, V_y));
+        }
+        if (ob_discretise(o, h) != 0) { /* an Error, as the Python block's ObserverDesignError */
+            char step[32];
+            fmu_format_double(*fmu_reals(c, V_alpha), text, sizeof text);
+            fmu_format_double(h, step, sizeof step);
+            fmu_log(c, FMU_ERROR, "alpha = %s with the step h = %s s gives a non-finite propagator "
+                    "exp((F - L C) h); choose a smaller alpha or a shorter step", text, step);
+            return FMU_ERROR;
+        }
     }
     ob_step(o, *fmu_reals(c, V_y), *fmu_reals(c, V_u));
     *fmu_reals(c, V_z1_hat) = o->state[0];

@@ -209,11 +209,11 @@ void ob_init(ob_observer *o, const ob_parameters *p, const ob_design *design)
 }
 
 /* hold_discretisation: expm of [[A h, I h, 0], [0, 0, I], [0, 0, 0]] gives Ad, B0, B1. */
-void ob_discretise(ob_observer *o, double h)
+int ob_discretise(ob_observer *o, double h)
 {
     double block[LA_CELLS], E[LA_CELLS];
     double B0[OB_N_MAX][OB_N_MAX], B1[OB_N_MAX][OB_N_MAX], c_y[OB_N_MAX];
-    int i, j, n = o->design.n, size = 3 * n;
+    int i, j, n = o->design.n, size = 3 * n, finite = 1;
 
     memset(block, 0, sizeof block);
     for (i = 0; i < n; ++i) {
@@ -230,8 +230,12 @@ void ob_discretise(ob_observer *o, double h)
             o->Ad[i][j] = E[i * size + j];
             B0[i][j] = E[i * size + n + j];
             B1[i][j] = E[i * size + 2 * n + j];
+            finite &= isfinite(o->Ad[i][j]) && isfinite(B0[i][j]) && isfinite(B1[i][j]);
         }
         c_y[i] = o->design.L[i];
+    }
+    if (!finite) { /* the range guard of check_propagator: a gain so large that (F - L C) h overflows */
+        return -1;
     }
     c_y[0] -= o->kd; /* c_y = L - (sigma/a) e_1 */
     for (i = 0; i < n; ++i) {
@@ -247,6 +251,7 @@ void ob_discretise(ob_observer *o, double h)
     }
     o->h = h;
     o->discretised = 1;
+    return 0;
 }
 
 void ob_reset(ob_observer *o, double y)

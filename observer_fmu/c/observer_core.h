@@ -76,8 +76,9 @@ int ob_design_observer(const ob_parameters *p, ob_design *design, fmu_problems *
 /* Set up the sampled observer from a design; the first step discretises it. */
 void ob_init(ob_observer *o, const ob_parameters *p, const ob_design *design);
 
-/* Discretise for step size h (keeps the estimate and the last sample). */
-void ob_discretise(ob_observer *o, double h);
+/* Discretise for step size h (keeps the estimate and the last sample): 0, or -1 if an entry
+ * of Ad, B0 or B1 is not finite (cdf_observer.check_propagator; the observer is then unusable). */
+int ob_discretise(ob_observer *o, double h);
 
 /* Start from Yhat(0) = 0 with the first sample y (ManipulatorObserver.reset). */
 void ob_reset(ob_observer *o, double y);

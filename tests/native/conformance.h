@@ -11,6 +11,7 @@
 #ifndef FASCDF_TEST_CONFORMANCE_H
 #define FASCDF_TEST_CONFORMANCE_H
 
+#include <dlfcn.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -59,6 +60,12 @@ typedef struct {
     int (*reset)(void *c);
     int (*get_fmu_state)(void *c);
     void (*free_instance)(void *c);
+    int (*set_debug_logging)(void *c, int on, size_t n, const char *const categories[]);
+    /* a get and a set of a type no variable of these FMUs has (FMI 2: Boolean, FMI 3: Float32);
+       with n = 0 the arrays passed are NULL */
+    int (*get_unused_type)(void *c, const Vr *vr, size_t n);
+    int (*set_unused_type)(void *c, const Vr *vr, size_t n);
+    int (*get_directional_derivative)(void *c); /* no unknowns, no knowns */
 } Calls;
 
 typedef struct {
@@ -115,6 +122,19 @@ typedef struct {
     const char *name;
     Sequence run;
 } NamedSequence;
+
+/* The token (FMI 2: the GUID; FMI 3: the instantiationToken) and the resources (FMI 2: a URI,
+   FMI 3: a path) of the FMU the host runs: argv[2] and argv[3]. */
+static const char *fmu_token, *fmu_resources;
+
+/* Look up prefix#field (fmi2DoStep, ...) in `library` into table.field, or print what is
+   missing and return 2 from the calling function. */
+#define CONFORMANCE_LOAD(library, table, prefix, field)                  \
+    *(void **)(&table.field) = dlsym(library, prefix #field);            \
+    if (!table.field) {                                                  \
+        fprintf(stderr, "missing %s%s\n", prefix, #field);               \
+        return 2;                                                        \
+    }
 
 /* argv: LIBRARY TOKEN RESOURCES INPUT_VR OUTPUT_VR PARAMETER_VR BAD_VALUE [real|integer|string VR VALUE]...
    (LIBRARY, TOKEN and RESOURCES are the host's); then ONLY NAME... runs only those sequences. */

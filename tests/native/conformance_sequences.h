@@ -347,6 +347,89 @@ static void free_in_every_state(const Calls *api, const Fmu *fmu, Record *r) {
     api->free_instance(c);
 }
 
+/* Instance names: NULL, empty and only white space are refused (NULL), a name with spaces in it
+   is one (fmi_contract.h, choice 7). */
+static void instance_names(const Calls *api, const Fmu *fmu, Record *r) {
+    static const char *const refused[] = {NULL, "", " \t"};
+    (void)fmu;
+    for (size_t k = 0; k < sizeof refused / sizeof refused[0]; k++) {
+        void *c = api->instantiate(refused[k], 1);
+        note(r, c ? 0 : 3);
+        if (c) api->free_instance(c);
+    }
+    void *c = api->instantiate(" a name ", 1);
+    note(r, c ? 0 : 3);
+    if (c) api->free_instance(c);
+}
+
+/* SetDebugLogging: every category (n = 0), known ones on and off; an unknown category is an
+   Error (choice 8), so the instance is in the Error state; NULL categories with n > 0 and a
+   NULL category are Errors too. */
+static void debug_logging(const Calls *api, const Fmu *fmu, Record *r) {
+    static const char *const known[] = {"logStatusError", "logAll"};
+    static const char *const unknown[] = {"logStatusWarning", "logEverything"};
+    static const char *const null_entry[] = {NULL};
+    (void)fmu;
+    void *c = start(api, r);
+    if (!c) return;
+    note(r, api->set_debug_logging(c, 1, 0, NULL));
+    note(r, api->set_debug_logging(c, 1, 2, known));
+    note(r, api->set_debug_logging(c, 0, 2, known));
+    note(r, api->set_debug_logging(c, 1, 2, unknown));
+    note(r, api->enter(c, 1, 0.0, STOP_TIME));
+    api->free_instance(c);
+    c = start(api, r);
+    if (!c) return;
+    note(r, api->set_debug_logging(c, 1, 1, NULL));
+    api->free_instance(c);
+    c = start(api, r);
+    if (!c) return;
+    note(r, api->set_debug_logging(c, 1, 1, null_entry));
+    api->free_instance(c);
+}
+
+/* A get and a set of a type no variable has: an empty request is OK (choice 9), one value an
+   Error (the instance then in the Error state: the step is refused); no get in Instantiated. */
+static void empty_requests(const Calls *api, const Fmu *fmu, Record *r) {
+    void *c = start(api, r);
+    if (!c) return;
+    initialise(api, fmu, c, r);
+    note(r, api->get_unused_type(c, NULL, 0));
+    note(r, api->set_unused_type(c, NULL, 0));
+    note(r, api->get_unused_type(c, &fmu->output, 1));
+    note(r, api->do_step(c, 0.0, STEP));
+    api->free_instance(c);
+    c = start(api, r);
+    if (!c) return;
+    note(r, api->get_unused_type(c, NULL, 0));
+    api->free_instance(c);
+}
+
+/* A function neither twin offers: an Error like any other, so the instance is in the Error state. */
+static void unsupported_call(const Calls *api, const Fmu *fmu, Record *r) {
+    double y = 0.0;
+    void *c = start(api, r);
+    if (!c) return;
+    initialise(api, fmu, c, r);
+    note(r, api->get_directional_derivative(c));
+    note(r, api->do_step(c, 0.0, STEP));
+    note(r, api->get_real(c, &fmu->output, 1, &y));
+    api->free_instance(c);
+}
+
+/* An experiment that starts at 2 s: the first step must start there. */
+static void start_time(const Calls *api, const Fmu *fmu, Record *r) {
+    for (int at_start = 0; at_start < 2; at_start++) {
+        void *c = start(api, r);
+        if (!c) return;
+        note(r, api->enter(c, 1, 2.0, STOP_TIME));
+        note(r, set_starts(api, fmu, c));
+        note(r, api->exit_initialization(c));
+        note(r, api->do_step(c, at_start ? 2.0 : 0.0, STEP));
+        api->free_instance(c);
+    }
+}
+
 static const NamedSequence COMMON_SEQUENCES[] = {
     {"normal_run", normal_run},
     {"get_in_instantiated", get_in_instantiated},
@@ -369,7 +452,30 @@ static const NamedSequence COMMON_SEQUENCES[] = {
     {"huge_step", huge_step},
     {"wrong_token_and_fmu_state", wrong_token_and_fmu_state},
     {"free_in_every_state", free_in_every_state},
+    {"instance_names", instance_names},
+    {"debug_logging", debug_logging},
+    {"empty_requests", empty_requests},
+    {"unsupported_call", unsupported_call},
+    {"start_time", start_time},
 };
 #define N_COMMON_SEQUENCES (sizeof COMMON_SEQUENCES / sizeof COMMON_SEQUENCES[0])
+
+/* A host's main: argv[1] loaded with dlopen(RTLD_NOW | RTLD_LOCAL) as vendor tools do, its
+   functions looked up by load (0, or 2 after printing what is missing), then every common
+   sequence and the version's own. */
+static int conformance_main(int argc, char **argv, const Calls *api, const NamedSequence *own, size_t n_own,
+                            int (*load)(void *library)) {
+    if (argc >= 8) {
+        void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+        if (!library) {
+            fprintf(stderr, "dlopen failed: %s\n", dlerror());
+            return 2;
+        }
+        if (load(library) != 0) return 2;
+        fmu_token = argv[2];
+        fmu_resources = argv[3];
+    }
+    return run_sequences(argc, argv, api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, own, n_own);
+}
 
 #endif

@@ -1,9 +1,8 @@
-/* The FMI 2 host of the conformance suite: the sequences of conformance.h, and FMI 2's own
- * (fmi2SetupExperiment, the status queries, fmi2CancelStep), on one FMU's binary loaded
+/* The FMI 2 host of the conformance suite: the sequences of conformance_sequences.h, and FMI 2's
+ * own (fmi2SetupExperiment, the status queries, fmi2CancelStep), on one FMU's binary loaded
  * with dlopen(RTLD_NOW | RTLD_LOCAL) as vendor tools do. Log messages go to stderr.
  * usage: fmi2_conformance LIBRARY GUID RESOURCE_URI INPUT_VR OUTPUT_VR PARAMETER_VR BAD_VALUE
  *        [real|integer|string VR VALUE]... [only NAME...] */
-#include <dlfcn.h>
 #include <stdarg.h>
 
 #include "fmi2Functions.h"
@@ -24,14 +23,15 @@ static struct {
     fmi2GetStatusTYPE *GetStatus;
     fmi2GetRealStatusTYPE *GetRealStatus;
     fmi2GetBooleanStatusTYPE *GetBooleanStatus;
+    fmi2SetBooleanTYPE *SetBoolean;
+    fmi2GetBooleanTYPE *GetBoolean;
+    fmi2SetDebugLoggingTYPE *SetDebugLogging;
     fmi2GetFMUstateTYPE *GetFMUstate;
     fmi2GetDirectionalDerivativeTYPE *GetDirectionalDerivative;
     fmi2TerminateTYPE *Terminate;
     fmi2ResetTYPE *Reset;
     fmi2FreeInstanceTYPE *FreeInstance;
 } fmi;
-
-static const char *guid, *resources;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -47,8 +47,8 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
 static void *instantiate(const char *name, int right_token) {
-    return fmi.Instantiate(name, fmi2CoSimulation, right_token ? guid : "{not-this-fmu}", resources, &callbacks,
-                           fmi2False, fmi2False);
+    return fmi.Instantiate(name, fmi2CoSimulation, right_token ? fmu_token : "{not-this-fmu}", fmu_resources,
+                           &callbacks, fmi2False, fmi2False);
 }
 
 static int enter(void *c, int stop_defined, double start_time, double stop) {
@@ -104,8 +104,25 @@ static int get_fmu_state(void *c) {
 
 static void free_instance(void *c) { fmi.FreeInstance(c); }
 
+static int set_debug_logging(void *c, int on, size_t n, const char *const categories[]) {
+    return fmi.SetDebugLogging(c, on ? fmi2True : fmi2False, n, categories);
+}
+
+static int get_unused_type(void *c, const Vr *vr, size_t n) {
+    fmi2Boolean values[4];
+    return fmi.GetBoolean(c, vr, n, n ? values : NULL);
+}
+
+static int set_unused_type(void *c, const Vr *vr, size_t n) {
+    const fmi2Boolean values[4] = {fmi2True, fmi2True, fmi2True, fmi2True};
+    return fmi.SetBoolean(c, vr, n, n ? values : NULL);
+}
+
+static int get_directional_derivative(void *c) { return fmi.GetDirectionalDerivative(c, NULL, 0, NULL, 0, NULL, NULL); }
+
 static const Calls api = {instantiate, enter, exit_initialization, set_real, get_real, get_integer, set_integer,
-                          set_start, do_step, after_discard, terminate, reset, get_fmu_state, free_instance};
+                          set_start, do_step, after_discard, terminate, reset, get_fmu_state, free_instance,
+                          set_debug_logging, get_unused_type, set_unused_type, get_directional_derivative};
 
 /* ---- FMI 2's own sequences ------------------------------------------------------------------ */
 
@@ -118,22 +135,6 @@ static void setup_experiment(const Calls *calls, const Fmu *fmu, Record *r) {
     if (!c) return;
     initialise(calls, fmu, c, r);
     note(r, fmi.SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0)); /* in step mode */
-    fmi.FreeInstance(c);
-    c = start(calls, r);
-    if (!c) return;
-    note(r, fmi.SetupExperiment(c, fmi2False, 0.0, 2.0, fmi2True, STOP_TIME)); /* start at 2 s */
-    note(r, fmi.EnterInitializationMode(c));
-    note(r, set_starts(calls, fmu, c));
-    note(r, fmi.ExitInitializationMode(c));
-    note(r, fmi.DoStep(c, 0.0, STEP, fmi2True)); /* not where the experiment starts */
-    fmi.FreeInstance(c);
-    c = start(calls, r);
-    if (!c) return;
-    note(r, fmi.SetupExperiment(c, fmi2False, 0.0, 2.0, fmi2True, STOP_TIME));
-    note(r, fmi.EnterInitializationMode(c));
-    note(r, set_starts(calls, fmu, c));
-    note(r, fmi.ExitInitializationMode(c));
-    note(r, fmi.DoStep(c, 2.0, STEP, fmi2True));
     fmi.FreeInstance(c);
 }
 
@@ -164,44 +165,23 @@ static void status_queries(const Calls *calls, const Fmu *fmu, Record *r) {
     fmi.FreeInstance(c);
 }
 
-/* A function neither twin offers: an Error like any other, so the instance is in the Error state. */
-static void unsupported_call(const Calls *calls, const Fmu *fmu, Record *r) {
-    double y = 0.0;
-    void *c = start(calls, r);
-    if (!c) return;
-    initialise(calls, fmu, c, r);
-    note(r, fmi.GetDirectionalDerivative(c, NULL, 0, NULL, 0, NULL, NULL));
-    note(r, fmi.DoStep(c, 0.0, STEP, fmi2True));
-    note(r, fmi.GetReal(c, &fmu->output, 1, &y));
-    fmi.FreeInstance(c);
-}
-
 static const NamedSequence FMI2_SEQUENCES[] = {
-    {"unsupported_call", unsupported_call},
     {"setup_experiment", setup_experiment},
     {"status_queries", status_queries},
 };
 
-int main(int argc, char **argv) {
-    if (argc < 8) return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI2_SEQUENCES, 3);
-    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!library) {
-        fprintf(stderr, "dlopen failed: %s\n", dlerror());
-        return 2;
-    }
-    guid = argv[2];
-    resources = argv[3];
-#define LOAD(field)                                                        \
-    *(void **)(&fmi.field) = dlsym(library, "fmi2" #field);                \
-    if (!fmi.field) {                                                      \
-        fprintf(stderr, "missing fmi2%s\n", #field);                       \
-        return 2;                                                          \
-    }
+static int load(void *library) {
+#define LOAD(field) CONFORMANCE_LOAD(library, fmi, "fmi2", field)
     LOAD(Instantiate) LOAD(SetupExperiment) LOAD(EnterInitializationMode) LOAD(ExitInitializationMode)
-    LOAD(DoStep) LOAD(CancelStep) LOAD(SetReal) LOAD(GetReal) LOAD(SetInteger) LOAD(GetInteger) LOAD(SetString)
-    LOAD(GetStatus) LOAD(GetRealStatus) LOAD(GetBooleanStatus) LOAD(GetFMUstate) LOAD(GetDirectionalDerivative) LOAD(Terminate) LOAD(Reset)
-    LOAD(FreeInstance)
+    LOAD(DoStep) LOAD(CancelStep) LOAD(SetReal) LOAD(GetReal) LOAD(SetInteger) LOAD(GetInteger)
+    LOAD(SetString) LOAD(SetBoolean) LOAD(GetBoolean) LOAD(GetStatus) LOAD(GetRealStatus)
+    LOAD(GetBooleanStatus) LOAD(SetDebugLogging) LOAD(GetFMUstate) LOAD(GetDirectionalDerivative)
+    LOAD(Terminate) LOAD(Reset) LOAD(FreeInstance)
 #undef LOAD
-    return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI2_SEQUENCES,
-                         sizeof FMI2_SEQUENCES / sizeof FMI2_SEQUENCES[0]);
+    return 0;
+}
+
+int main(int argc, char **argv) {
+    return conformance_main(argc, argv, &api, FMI2_SEQUENCES, sizeof FMI2_SEQUENCES / sizeof FMI2_SEQUENCES[0],
+                            load);
 }

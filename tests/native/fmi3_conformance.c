@@ -1,10 +1,8 @@
-/* The FMI 3 host of the conformance suite: the sequences of conformance.h, and FMI 3's own
+/* The FMI 3 host of the conformance suite: the sequences of conformance_sequences.h, and FMI 3's own
  * (nValues, the `time` variable, the experiment of fmi3EnterInitializationMode, what
  * fmi3DoStep returns), on one FMU's binary loaded with dlopen(RTLD_NOW | RTLD_LOCAL).
  * usage: fmi3_conformance LIBRARY TOKEN RESOURCE_PATH INPUT_VR OUTPUT_VR PARAMETER_VR BAD_VALUE
  *        [real|integer|string VR VALUE]... [only NAME...] */
-#include <dlfcn.h>
-
 #include "fmi3Functions.h"
 #include "conformance_sequences.h"
 
@@ -18,6 +16,9 @@ static struct {
     fmi3SetInt32TYPE *SetInt32;
     fmi3GetInt32TYPE *GetInt32;
     fmi3SetStringTYPE *SetString;
+    fmi3SetFloat32TYPE *SetFloat32;
+    fmi3GetFloat32TYPE *GetFloat32;
+    fmi3SetDebugLoggingTYPE *SetDebugLogging;
     fmi3GetFMUStateTYPE *GetFMUState;
     fmi3GetDirectionalDerivativeTYPE *GetDirectionalDerivative;
     fmi3TerminateTYPE *Terminate;
@@ -25,7 +26,6 @@ static struct {
     fmi3FreeInstanceTYPE *FreeInstance;
 } fmi;
 
-static const char *token, *resources;
 static fmi3Boolean last_terminate = fmi3False, last_early = fmi3True;
 static fmi3Float64 last_time = -1.0;
 
@@ -35,8 +35,8 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
 }
 
 static void *instantiate(const char *name, int right_token) {
-    return fmi.InstantiateCoSimulation(name, right_token ? token : "{not-this-fmu}", resources, fmi3False, fmi3False,
-                                       fmi3False, fmi3False, NULL, 0, NULL, logger, NULL);
+    return fmi.InstantiateCoSimulation(name, right_token ? fmu_token : "{not-this-fmu}", fmu_resources, fmi3False,
+                                       fmi3False, fmi3False, fmi3False, NULL, 0, NULL, logger, NULL);
 }
 
 static int enter(void *c, int stop_defined, double start_time, double stop) {
@@ -95,8 +95,27 @@ static int get_fmu_state(void *c) {
 
 static void free_instance(void *c) { fmi.FreeInstance(c); }
 
+static int set_debug_logging(void *c, int on, size_t n, const char *const categories[]) {
+    return fmi.SetDebugLogging(c, on ? fmi3True : fmi3False, n, categories);
+}
+
+static int get_unused_type(void *c, const Vr *vr, size_t n) {
+    fmi3Float32 values[4];
+    return fmi.GetFloat32(c, vr, n, n ? values : NULL, n);
+}
+
+static int set_unused_type(void *c, const Vr *vr, size_t n) {
+    const fmi3Float32 values[4] = {1.0f, 1.0f, 1.0f, 1.0f};
+    return fmi.SetFloat32(c, vr, n, n ? values : NULL, n);
+}
+
+static int get_directional_derivative(void *c) {
+    return fmi.GetDirectionalDerivative(c, NULL, 0, NULL, 0, NULL, 0, NULL, 0);
+}
+
 static const Calls api = {instantiate, enter, exit_initialization, set_real, get_real, get_integer, set_integer,
-                          set_start, do_step, after_discard, terminate, reset, get_fmu_state, free_instance};
+                          set_start, do_step, after_discard, terminate, reset, get_fmu_state, free_instance,
+                          set_debug_logging, get_unused_type, set_unused_type, get_directional_derivative};
 
 /* ---- FMI 3's own sequences ------------------------------------------------------------------ */
 
@@ -128,59 +147,24 @@ static void step_results(const Calls *calls, const Fmu *fmu, Record *r) {
     print_value(r->name, "last_successful_time", last_time);
     note(r, fmi.DoStep(c, STEP, STEP, fmi3True, NULL, NULL, NULL, NULL)); /* outputs may be NULL? no: Error */
     fmi.FreeInstance(c);
-    c = start(calls, r);
-    if (!c) return;
-    note(r, enter(c, 1, 2.0, STOP_TIME)); /* start at 2 s */
-    note(r, set_starts(calls, fmu, c));
-    note(r, fmi.ExitInitializationMode(c));
-    note(r, do_step(c, 0.0, STEP));
-    fmi.FreeInstance(c);
-    c = start(calls, r);
-    if (!c) return;
-    note(r, enter(c, 1, 2.0, STOP_TIME));
-    note(r, set_starts(calls, fmu, c));
-    note(r, fmi.ExitInitializationMode(c));
-    note(r, do_step(c, 2.0, STEP));
-    fmi.FreeInstance(c);
-}
-
-/* A function neither twin offers: an Error like any other, so the instance is in the Error state. */
-static void unsupported_call(const Calls *calls, const Fmu *fmu, Record *r) {
-    double y = 0.0;
-    void *c = start(calls, r);
-    if (!c) return;
-    initialise(calls, fmu, c, r);
-    note(r, fmi.GetDirectionalDerivative(c, NULL, 0, NULL, 0, NULL, 0, NULL, 0));
-    note(r, do_step(c, 0.0, STEP));
-    note(r, fmi.GetFloat64(c, &fmu->output, 1, &y, 1));
-    fmi.FreeInstance(c);
 }
 
 static const NamedSequence FMI3_SEQUENCES[] = {
-    {"unsupported_call", unsupported_call},
     {"values_and_time", values_and_time},
     {"step_results", step_results},
 };
 
-int main(int argc, char **argv) {
-    if (argc < 8) return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI3_SEQUENCES, 3);
-    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!library) {
-        fprintf(stderr, "dlopen failed: %s\n", dlerror());
-        return 2;
-    }
-    token = argv[2];
-    resources = argv[3];
-#define LOAD(field)                                                        \
-    *(void **)(&fmi.field) = dlsym(library, "fmi3" #field);                \
-    if (!fmi.field) {                                                      \
-        fprintf(stderr, "missing fmi3%s\n", #field);                       \
-        return 2;                                                          \
-    }
+static int load(void *library) {
+#define LOAD(field) CONFORMANCE_LOAD(library, fmi, "fmi3", field)
     LOAD(InstantiateCoSimulation) LOAD(EnterInitializationMode) LOAD(ExitInitializationMode) LOAD(DoStep)
-    LOAD(SetFloat64) LOAD(GetFloat64) LOAD(SetInt32) LOAD(GetInt32) LOAD(SetString) LOAD(GetFMUState) LOAD(GetDirectionalDerivative)
-    LOAD(Terminate) LOAD(Reset) LOAD(FreeInstance)
+    LOAD(SetFloat64) LOAD(GetFloat64) LOAD(SetInt32) LOAD(GetInt32) LOAD(SetString) LOAD(SetFloat32)
+    LOAD(GetFloat32) LOAD(SetDebugLogging) LOAD(GetFMUState) LOAD(GetDirectionalDerivative) LOAD(Terminate)
+    LOAD(Reset) LOAD(FreeInstance)
 #undef LOAD
-    return run_sequences(argc, argv, &api, COMMON_SEQUENCES, N_COMMON_SEQUENCES, FMI3_SEQUENCES,
-                         sizeof FMI3_SEQUENCES / sizeof FMI3_SEQUENCES[0]);
+    return 0;
+}
+
+int main(int argc, char **argv) {
+    return conformance_main(argc, argv, &api, FMI3_SEQUENCES, sizeof FMI3_SEQUENCES / sizeof FMI3_SEQUENCES[0],
+                            load);
 }

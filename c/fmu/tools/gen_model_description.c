@@ -182,20 +182,18 @@ static void unit_definitions(void)
 
 static void log_categories(void)
 {
-    static const char *const names[] = { "logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll" };
     static const char *const statuses[] = { "Warning", "Discard", "Error", "Fatal" };
     char description[64];
     int k;
     printf("\t<LogCategories>\n");
-    for (k = 0; k < 5; ++k) {
+    for (k = 0; k < CONTRACT_LOG_CATEGORY_COUNT; ++k) { /* the ones fmiXSetDebugLogging accepts */
         if (k < 4) {
             snprintf(description, sizeof description, "Log messages with fmi%d%s status.", fmi_version, statuses[k]);
         } else {
             snprintf(description, sizeof description, "Log all messages.");
         }
         printf("\t\t<Category");
-        attribute("name", names[k]);
+        attribute("name", CONTRACT_LOG_CATEGORIES[k]);
         attribute("description", description);
         printf("/>\n");
     }
