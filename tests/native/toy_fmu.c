@@ -20,35 +20,23 @@
 
 #if TOY_FMI == 3
 #include "fmi3FunctionTypes.h"
+#define GLUE_FMI 3
 #else
 #include "fmi2FunctionTypes.h"
+#define GLUE_FMI 2
 #endif
-
-#define EXPORT __attribute__((visibility("default")))
+#include "fmu_glue.h"
 #define N_U (TOY_FMI == 3 ? 3 : 1)
 
 typedef struct {
     double u[3], y[3], w, s, acc, c, gain, fault_time, fault_kind;
     int failing_get;
-    char name[64];
-#if TOY_FMI == 3
-    fmi3InstanceEnvironment environment;
-    fmi3LogMessageCallback log;
-#else
-    fmi2CallbackFunctions callbacks;
-#endif
+    Glue glue;
 } Toy;
 
 static void toy_log(Toy *toy, int status, const char *message)
 {
-#if TOY_FMI == 3
-    if (toy->log)
-        toy->log(toy->environment, (fmi3Status)status, "logStatusError", message);
-#else
-    if (toy->callbacks.logger)
-        toy->callbacks.logger(toy->callbacks.componentEnvironment, toy->name, (fmi2Status)status,
-                              "logStatusError", "%s", message);
-#endif
+    glue_log(&toy->glue, status, "logStatusError", message);
 }
 
 static Toy *toy_new(const char *name)
@@ -58,7 +46,7 @@ static Toy *toy_new(const char *name)
         return NULL;
     toy->gain = 2.0;
     toy->fault_time = 1e300;
-    snprintf(toy->name, sizeof toy->name, "%s", name ? name : "toy");
+    glue_name(&toy->glue, name, "toy");
     return toy;
 }
 
@@ -120,8 +108,6 @@ static double *toy_real(Toy *toy, unsigned vr, size_t *size)
 
 #if TOY_FMI == 3
 /* ------------------------------------------------------------------ FMI 3 */
-EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
-
 EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String token, fmi3String resources,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
     const fmi3ValueReference required[], size_t nRequired, fmi3InstanceEnvironment environment,
@@ -130,14 +116,9 @@ EXPORT fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3Str
     (void)token; (void)resources; (void)visible; (void)loggingOn; (void)eventModeUsed;
     (void)earlyReturnAllowed; (void)required; (void)nRequired; (void)intermediateUpdate;
     Toy *toy = toy_new(instanceName);
-    if (toy) {
-        toy->environment = environment;
-        toy->log = logMessage;
-    }
-    return toy;
+    return glue_keep_logger(toy, toy ? &toy->glue : NULL, environment, logMessage);
 }
 
-EXPORT void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
 
 EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
     fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
@@ -236,7 +217,6 @@ EXPORT fmi3Status fmi3SetFloat32(fmi3Instance instance, const fmi3ValueReference
 }
 
 /* the rest of the FMI 3 API: present for importers that bind every function, never used */
-#define UNUSED(name) EXPORT int name(void) { return 3; }
 UNUSED(fmi3ActivateModelPartition) UNUSED(fmi3CompletedIntegratorStep) UNUSED(fmi3DeserializeFMUState)
 UNUSED(fmi3EnterConfigurationMode) UNUSED(fmi3EnterContinuousTimeMode) UNUSED(fmi3EnterEventMode)
 UNUSED(fmi3EnterStepMode) UNUSED(fmi3EvaluateDiscreteStates) UNUSED(fmi3ExitConfigurationMode)
@@ -251,7 +231,7 @@ UNUSED(fmi3GetShiftFraction) UNUSED(fmi3GetString) UNUSED(fmi3GetUInt16) UNUSED(
 UNUSED(fmi3GetUInt64) UNUSED(fmi3GetUInt8) UNUSED(fmi3GetVariableDependencies)
 UNUSED(fmi3InstantiateModelExchange) UNUSED(fmi3InstantiateScheduledExecution) UNUSED(fmi3SerializeFMUState)
 UNUSED(fmi3SerializedFMUStateSize) UNUSED(fmi3SetBinary) UNUSED(fmi3SetBoolean) UNUSED(fmi3SetClock)
-UNUSED(fmi3SetContinuousStates) UNUSED(fmi3SetDebugLogging) UNUSED(fmi3SetFMUState) UNUSED(fmi3SetInt16)
+UNUSED(fmi3SetContinuousStates) UNUSED(fmi3SetFMUState) UNUSED(fmi3SetInt16)
 UNUSED(fmi3SetInt32) UNUSED(fmi3SetInt64) UNUSED(fmi3SetInt8) UNUSED(fmi3SetIntervalDecimal)
 UNUSED(fmi3SetIntervalFraction) UNUSED(fmi3SetShiftDecimal) UNUSED(fmi3SetShiftFraction) UNUSED(fmi3SetString)
 UNUSED(fmi3SetTime) UNUSED(fmi3SetUInt16) UNUSED(fmi3SetUInt32) UNUSED(fmi3SetUInt64) UNUSED(fmi3SetUInt8)
@@ -259,25 +239,14 @@ UNUSED(fmi3UpdateDiscreteStates)
 
 #else
 /* ------------------------------------------------------------------ FMI 2 */
-EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
-EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid, fmi2String resources,
     const fmi2CallbackFunctions *callbacks, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)type; (void)guid; (void)resources; (void)visible; (void)loggingOn;
     Toy *toy = toy_new(instanceName);
-    if (toy && callbacks)
-        toy->callbacks = *callbacks;
-    return toy;
+    return glue_keep_logger(toy, toy ? &toy->glue : NULL, callbacks);
 }
 
-EXPORT void fmi2FreeInstance(fmi2Component c) { free(c); }
-EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[])
-{
-    (void)c; (void)on; (void)n; (void)categories;
-    return fmi2OK;
-}
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
@@ -325,7 +294,6 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     return fmi2OK;
 }
 
-#define UNUSED(name) EXPORT int name(void) { return 3; }
 UNUSED(fmi2CancelStep) UNUSED(fmi2DeSerializeFMUstate) UNUSED(fmi2FreeFMUstate) UNUSED(fmi2GetBoolean)
 UNUSED(fmi2GetBooleanStatus) UNUSED(fmi2GetDirectionalDerivative) UNUSED(fmi2GetFMUstate) UNUSED(fmi2GetInteger)
 UNUSED(fmi2GetIntegerStatus) UNUSED(fmi2GetRealOutputDerivatives) UNUSED(fmi2GetRealStatus) UNUSED(fmi2GetStatus)
