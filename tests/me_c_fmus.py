@@ -62,7 +62,8 @@ EVENTS = MeModel("me_events.h", nx=5, nz=1, der_vr=16, indicator_vr=21, variable
     MeVar("renormalisations", 8, "output", variability="discrete"),
     MeVar("y", 9, "output", depends_on=("u", "x")),
     _param("t_switch", 10, 0.35), _param("e", 11, 0.7), _param("renorm_tol", 12, 1e-9),
-    _param("terminate_time", 13, 1e300), _param("g", 14, 9.81), _param("h0", 15, 1.0)))
+    _param("terminate_time", 13, 1e300), _param("g", 14, 9.81), _param("h0", 15, 1.0),
+    _param("fail_time", 22, 1e300), _param("chatter_time", 23, 1e300), _param("nan_time", 24, 1e300)))
 
 
 #: the units of VENDOR_ARM (FMI BaseUnit attributes)

@@ -163,7 +163,11 @@ class Cvode:
     the FMU and none passes a communication point or a time event."""
 
     def __init__(self, nx: int, nz: int, rhs: Rhs, indicators: Rhs, completed: Completed,
-                 rtol: float, atol: float, method: str = "bdf", max_steps: int = 100_000) -> None:
+                 rtol: float, atol: float, method: str = "bdf", max_steps: int = 100_000,
+                 native: tuple[int, int, int] | None = None) -> None:
+        """native: (right-hand side, root function, user data) addresses of C callbacks to give
+        CVODE instead of rhs and indicators (the master's compiled loop, which then calls CVode
+        itself: fascdf.sim.native_model_exchange); every other option is the same."""
         from fmpy.sundials import (
             NV_DATA_S,
             SUN_COMM_NULL,
@@ -227,8 +231,14 @@ class Cvode:
             self._message = (message or b"").decode("utf-8", "replace")
 
         self._callbacks = (CVRhsFn(f), CVRootFn(g), SUNErrHandlerFn(on_error))
+        if native is not None:
+            self._callbacks = (CVRhsFn(native[0]), CVRootFn(native[1]), self._callbacks[2])
         _ok(SUNContext_PushErrHandler(self._context, self._callbacks[2], None), "SUNContext_PushErrHandler")
         _ok(CVodeInit(self._mem, self._callbacks[0], 0.0, self._y), "CVodeInit")
+        if native is not None:
+            user_data = sundials_cvode.CVodeSetUserData
+            user_data.argtypes, user_data.restype = [ctypes.c_void_p, ctypes.c_void_p], ctypes.c_int
+            _ok(user_data(self._mem, native[2]), "CVodeSetUserData")
         tolerances = sundials_cvode.CVodeSStolerances
         tolerances.argtypes, tolerances.restype = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double], ctypes.c_int
         _ok(tolerances(self._mem, rtol, atol), "CVodeSStolerances")

@@ -27,7 +27,7 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -55,21 +55,14 @@ REQUIRED_FUNCTIONS = {
 }
 
 
-#: why the compiled loop's RK4 (c/master_loop/me_rk4.c) failed: its reason codes
-REASONS = {1: "a step event (completedIntegratorStep asked for Event Mode), which the compiled loop does not "
-              "handle; run with --loop python",
-           2: "the FMU set terminateSimulation (it cannot continue)",
-           3: "an FMI call failed", 4: "the component is not registered (a bug in fascdf)"}
-CALLS = ("SetTime", "SetContinuousStates", "GetDerivatives", "CompletedIntegratorStep")
-
-
-def failure_message(data: Any, names: dict[str, str], version: int) -> str:
-    """The message of a failed compiled RK4 step (data: its ml_me structure)."""
-    reason = REASONS.get(data.reason, f"reason {data.reason}")
-    if data.reason == 3:
-        call = CALLS[data.failed_call] if 0 <= data.failed_call < len(CALLS) else "?"
-        reason = f"{names.get('fmi2' + call, call)} failed"
-    return f"[Error] rk4 at t = {data.t:.9g}: {reason}"
+#: the FMU's functions the compiled loop calls (FMI 2 names), in the order of its ML_ME_* indexes
+#: (c/master_loop/me_component.h)
+NATIVE_FUNCTIONS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2CompletedIntegratorStep",
+                    "fmi2GetEventIndicators", "fmi2EnterEventMode", "fmi2NewDiscreteStates",
+                    "fmi2EnterContinuousTimeMode", "fmi2GetContinuousStates")
+#: why a compiled step failed (me_component.h ML_ME_*), and the CVODE functions of ML_CV_*
+NATIVE_STATUS, NATIVE_TERMINATE, NATIVE_EVENT_ITERATIONS, NATIVE_SOLVER = 1, 2, 3, 4
+SUNDIALS_FUNCTIONS = ("CVode", "CVodeSetStopTime", "CVodeReInit")
 
 
 @dataclass(frozen=True)
@@ -135,7 +128,8 @@ class _ModelExchange:
             if status > 1:
                 check(names["fmi2GetDerivatives"], status)
 
-        def indicators(t: float, x: Any, z: Any) -> None:
+        def set_point(t: float, x: Any) -> None:
+            """Time, and the states if there are any, into the FMU."""
             status = set_time(handle, t)
             if status > 1:
                 check(names["fmi2SetTime"], status)
@@ -143,18 +137,15 @@ class _ModelExchange:
                 status = set_states(handle, x, nx)
                 if status > 1:
                     check(names["fmi2SetContinuousStates"], status)
+
+        def indicators(t: float, x: Any, z: Any) -> None:
+            set_point(t, x)
             status = get_indicators(handle, z, nz)
             if status > 1:
                 check(names["fmi2GetEventIndicators"], status)
 
         def completed(t: float, x: Any) -> bool:
-            status = set_time(handle, t)
-            if status > 1:
-                check(names["fmi2SetTime"], status)
-            if nx:
-                status = set_states(handle, x, nx)
-                if status > 1:
-                    check(names["fmi2SetContinuousStates"], status)
+            set_point(t, x)
             status = completed_step(handle, no_prior_state, enter_ref, terminate_ref)
             if status > 1:
                 check(names["fmi2CompletedIntegratorStep"], status)
@@ -195,7 +186,7 @@ class _ModelExchange:
             self.fmpy_call(self._names["fmi2GetContinuousStates"], self._fmu.getContinuousStates,
                            self._x_pointer(), self.nx)
 
-    def _terminated(self, t: float, function: str) -> None:
+    def _terminated(self, t: float, function: str) -> NoReturn:
         self.messages.append(f"[Error] {function} at t = {t:.9g}: the FMU set terminateSimulation "
                              "(it cannot continue)")
         raise FmiCallError(self.name, f"{function} (terminateSimulation)", 3, self.messages)
@@ -214,15 +205,23 @@ class _ModelExchange:
             if not needed:
                 break
         else:
-            self.messages.append(f"[Error] {update}: more than {MAX_EVENT_ITERATIONS} event iterations at "
-                                 f"t = {t:.9g} (the FMU's discrete states never settle)")
-            raise FmiCallError(self.name, f"{update} (event iteration)", 3, self.messages)
+            self._too_many_event_iterations(t)
         self.fmpy_call(names["fmi2EnterContinuousTimeMode"], self._fmu.enterContinuousTimeMode)
         self._next_event = float(next_time) if next_defined else None
         self._read_states()   # re-read always: cheap, and right whatever the FMU flags
         self.integrator.reset(t)
         if self.nz:
             self._get_indicators(t)
+
+    def _too_many_event_iterations(self, t: float) -> NoReturn:
+        update = self._names["fmi2NewDiscreteStates"]
+        self.messages.append(f"[Error] {update}: more than {MAX_EVENT_ITERATIONS} event iterations at "
+                             f"t = {t:.9g} (the FMU's discrete states never settle)")
+        raise FmiCallError(self.name, f"{update} (event iteration)", 3, self.messages)
+
+    def _solver_failed(self, error: IntegratorError) -> NoReturn:
+        self.messages.append(f"[Error] {self.settings.solver}: {error}")
+        raise FmiCallError(self.name, f"{self.settings.solver} integration", 3, self.messages) from None
 
     def _update_discrete_states(self) -> tuple:
         raise NotImplementedError
@@ -273,16 +272,15 @@ class _ModelExchange:
                 if state_event or step_event or time_event:
                     self._event_iteration(t)
         except IntegratorError as error:
-            self.messages.append(f"[Error] {self.settings.solver}: {error}")
-            raise FmiCallError(self.name, f"{self.settings.solver} integration", 3, self.messages) from None
+            self._solver_failed(error)
 
     def solver_statistics(self) -> dict[str, Any]:
-        stats = self.integrator.statistics.as_dict()
+        stats = {**self.integrator.statistics.as_dict(), "time_events": self.time_events}
         native = getattr(self, "_native", None)
-        if native is not None:   # the steps the compiled loop took
-            stats["steps"] += native[1].steps
-            stats["rhs_evaluations"] += native[1].rhs_evaluations
-        return {"solver": self.settings.solver, **stats, "time_events": self.time_events}
+        if native is not None:   # what the compiled loop did
+            for key in stats:
+                stats[key] += getattr(native[1], key)
+        return {"solver": self.settings.solver, **stats}
 
     def native_entry(self) -> Any:
         """The compiled loop's entry that the master attached (fascdf.sim.native_model_exchange),
@@ -297,10 +295,28 @@ class _ModelExchange:
     def check(self, function: str, status: int) -> None:
         native = getattr(self, "_native", None)
         if native is not None and status > 1 and native[1].reason:
-            self.messages.append(failure_message(native[1], self._names, 3 if self._names is not REQUIRED_NAMES_2
-                                                 else 2))
-            native[1].reason = 0
+            self._native_failure(native[1])
         super().check(function, status)  # type: ignore[misc]
+
+    def _native_failure(self, data: Any) -> NoReturn:
+        """Raise what the Python loop raises where the compiled loop failed (data: its ml_me)."""
+        reason, data.reason = data.reason, 0
+        if reason == NATIVE_SOLVER:
+            function = SUNDIALS_FUNCTIONS[data.failed_call]
+            if function == "CVode":
+                message = (f"CVODE failed at t = {data.fail_time:.9g} (flag {data.cvode_flag}): "
+                           f"{self.integrator._message}")  # type: ignore[union-attr]
+            else:
+                message = f"{function} returned {data.cvode_flag}"
+            self._solver_failed(IntegratorError(message))
+        function = self._names[NATIVE_FUNCTIONS[data.failed_call]]
+        if reason == NATIVE_TERMINATE:
+            self._terminated(data.fail_time, function)
+        if reason == NATIVE_EVENT_ITERATIONS:
+            self._too_many_event_iterations(data.fail_time)
+        super().check(function, data.status)  # type: ignore[misc]
+        raise RuntimeError(f"the compiled loop's Model Exchange step failed with reason {reason} "
+                           "(a bug in fascdf)")
 
     def _on_freed(self) -> None:
         native = getattr(self, "_native", None)

@@ -166,13 +166,15 @@ def run_system(system: System, progress: ProgressCallback | None = None,
             from fascdf.sim.native_loop import load_library
             from fascdf.sim.native_model_exchange import attach, native_problem
 
-            reasons = {}
-            for name, instance in instances.items():
-                if hasattr(instance, "attach_native"):   # a Model Exchange component the C loop may integrate
-                    attach(instance, load_library())
-                    reasons[name] = native_problem(instance) or f"{name}: no native entry points"
-            without = [reasons.get(n, f"{n}: no native entry points") for n, i in instances.items()
-                       if getattr(i, "native_entry", lambda: None)() is None]
+            # the Model Exchange components the C loop integrates: all of them, or the Python loop
+            model_exchange = {n: i for n, i in instances.items() if hasattr(i, "attach_native")}
+            without = [p for p in (native_problem(i, load_library()) for i in model_exchange.values()) if p]
+            if not without:
+                plan_of = {plan.instance.name: plan for plan in plans}
+                for name, instance in model_exchange.items():
+                    attach(instance, load_library(), plan_of[name])
+            without += [f"{n}: no native entry points" for n, i in instances.items()
+                        if n not in model_exchange and getattr(i, "native_entry", lambda: None)() is None]
             if without:  # an instance type that offers no C entry points
                 chosen, loop_note = "python", (f"compiled loop not used ({'; '.join(without)}); "
                                                "running the Python loop")

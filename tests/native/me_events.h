@@ -11,11 +11,14 @@
  *   9 y          output   2 u + x (direct feedthrough of u)
  *  10 t_switch, 11 e, 12 renorm_tol, 13 terminate_time (a time event that sets terminateSimulation),
  *  14 g, 15 h0   parameters
+ *  22 fail_time (from then on GetDerivatives returns Error), 23 chatter_time (from then on every
+ *  integrator step asks for Event Mode and the discrete states never settle), 24 nan_time (from
+ *  then on der(x) is NaN): parameters for the tests of failures, never reached by default
  */
 #ifndef MODEL_FUNCTIONS
 #define MODEL_NX 5
 #define MODEL_NZ 1
-#define MODEL_NR 21
+#define MODEL_NR 24
 #define MODEL_DER_VR 16        /* 16..20: der(x), der(h), der(v), der(c1), der(c2) */
 #define MODEL_INDICATOR_VR 21  /* 21: the event indicator h */
 
@@ -26,6 +29,7 @@ typedef struct {
 
 #else
 enum { U = 1, X, H, V, BOUNCES, C1, C2, RENORMS, Y, T_SWITCH, E, RENORM_TOL, T_TERMINATE, G, H0 };
+enum { T_FAIL = 22, T_CHATTER, T_NAN };
 
 static void model_defaults(Shell *s)
 {
@@ -35,6 +39,7 @@ static void model_defaults(Shell *s)
     s->r[T_TERMINATE] = 1e300;
     s->r[G] = 9.81;
     s->r[H0] = 1.0;
+    s->r[T_FAIL] = s->r[T_CHATTER] = s->r[T_NAN] = 1e300;
     s->m.rate = 1.0;
 }
 
@@ -60,7 +65,9 @@ static void model_outputs(Shell *s)
 
 static void model_derivatives(Shell *s, double *dx)
 {
-    dx[0] = s->m.rate + s->r[U];
+    dx[0] = s->time >= s->r[T_NAN] ? NAN : s->m.rate + s->r[U];
+    if (s->time >= s->r[T_FAIL])
+        s->failed = 1;
     dx[1] = s->x[2];
     dx[2] = -s->r[G];
     dx[3] = -s->x[4];
@@ -80,7 +87,7 @@ static double circle_error(const Shell *s)
 static int model_step_event(Shell *s)
 {
     s->m.renormalise = circle_error(s) > s->r[RENORM_TOL];
-    return s->m.renormalise;
+    return s->m.renormalise || s->time >= s->r[T_CHATTER];
 }
 
 static void model_event(Shell *s, EventResult *e)
@@ -93,6 +100,8 @@ static void model_event(Shell *s, EventResult *e)
     }
     if (s->time >= s->r[T_SWITCH])
         s->m.rate = -2.0;
+    if (s->time >= s->r[T_CHATTER])
+        e->needs_update = 1;
     if (s->x[1] <= 0.0 && s->x[2] < 0.0) {
         s->x[1] = 0.0;
         s->x[2] = -s->r[E] * s->x[2];

@@ -16,16 +16,28 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* FMI(name): this version's name of a function both versions have with the same arguments */
 #if ME_FMI == 3
 #include "fmi3FunctionTypes.h"
+#define GLUE_FMI 3
+#define FMI(name) fmi3##name
+#define FMI_DERIVATIVES fmi3GetContinuousStateDerivatives
+typedef fmi3Status ShellStatus;
+typedef fmi3Instance ShellInstance;
+typedef fmi3Boolean ShellBoolean;
 #else
 #include "fmi2FunctionTypes.h"
+#define GLUE_FMI 2
+#define FMI(name) fmi2##name
+#define FMI_DERIVATIVES fmi2GetDerivatives
+typedef fmi2Status ShellStatus;
+typedef fmi2Component ShellInstance;
+typedef fmi2Boolean ShellBoolean;
 #endif
-
-#define EXPORT __attribute__((visibility("default")))
+#include "fmu_glue.h"
 
 typedef struct {
-    int values_changed, terminate, next_defined;
+    int needs_update, values_changed, terminate, next_defined;
     double next_time;
 } EventResult;
 
@@ -36,25 +48,14 @@ typedef struct Shell {
     double x[MODEL_NX > 0 ? MODEL_NX : 1];
     double time;
     int initializing;   /* in Initialization Mode: states are computed from the parameters on a get */
+    int failed;         /* set by the model: GetDerivatives returns Error from then on */
     Model m;
-    char name[64];
-#if ME_FMI == 3
-    fmi3InstanceEnvironment environment;
-    fmi3LogMessageCallback log;
-#else
-    fmi2CallbackFunctions callbacks;
-#endif
+    Glue glue;
 } Shell;
 
 __attribute__((unused)) static void shell_log(Shell *s, int status, const char *message)
 {
-#if ME_FMI == 3
-    if (s->log)
-        s->log(s->environment, (fmi3Status)status, "logEvents", message);
-#else
-    if (s->callbacks.logger)
-        s->callbacks.logger(s->callbacks.componentEnvironment, s->name, (fmi2Status)status, "logEvents", "%s", message);
-#endif
+    glue_log(&s->glue, status, "logEvents", message);
 }
 
 #define MODEL_FUNCTIONS
@@ -66,7 +67,7 @@ static Shell *shell_new(const char *name)
     if (!s)
         return NULL;
     model_defaults(s);
-    snprintf(s->name, sizeof s->name, "%s", name ? name : "me");
+    glue_name(&s->glue, name, "me");
     return s;
 }
 
@@ -96,68 +97,102 @@ static int shell_set(Shell *s, const unsigned vr[], size_t n, const double in[])
     return 0;
 }
 
-static void shell_event(Shell *s, EventResult *e)
+/* the event update (fmi2NewDiscreteStates / fmi3UpdateDiscreteStates) into either's outputs */
+static void shell_update(Shell *s, ShellBoolean *needed, ShellBoolean *terminate, ShellBoolean *nominals,
+                         ShellBoolean *values, ShellBoolean *next_defined, double *next_time)
 {
-    memset(e, 0, sizeof *e);
-    model_event(s, e);
+    EventResult e;
+    memset(&e, 0, sizeof e);
+    model_event(s, &e);
+    *needed = e.needs_update != 0;
+    *terminate = e.terminate != 0;
+    *nominals = 0;
+    *values = e.values_changed != 0;
+    *next_defined = e.next_defined != 0;
+    *next_time = e.next_time;
 }
 
-/* the state and indicator calls of both versions: 0 OK, 3 Error (a wrong size) */
-static int shell_states_in(Shell *s, const double x[], size_t nx)
+/* ------------------------------------------- the functions both versions have alike */
+EXPORT ShellStatus FMI(ExitInitializationMode)(ShellInstance instance)
 {
-    if (nx != MODEL_NX)
-        return 3;
-    memcpy(s->x, x, nx * sizeof(double));
-    return 0;
+    ((Shell *)instance)->initializing = 0;
+    model_initialize(instance);
+    return (ShellStatus)0;
 }
 
-static int shell_states_out(const Shell *s, double x[], size_t nx)
+EXPORT ShellStatus FMI(EnterEventMode)(ShellInstance instance) { (void)instance; return (ShellStatus)0; }
+EXPORT ShellStatus FMI(EnterContinuousTimeMode)(ShellInstance instance) { (void)instance; return (ShellStatus)0; }
+EXPORT ShellStatus FMI(Terminate)(ShellInstance instance) { (void)instance; return (ShellStatus)0; }
+EXPORT ShellStatus FMI(Reset)(ShellInstance instance) { (void)instance; return (ShellStatus)3; }
+
+EXPORT ShellStatus FMI(CompletedIntegratorStep)(ShellInstance instance, ShellBoolean noSetFMUStatePriorToCurrentPoint,
+                                                ShellBoolean *enterEventMode, ShellBoolean *terminateSimulation)
 {
-    if (nx != MODEL_NX)
-        return 3;
-    memcpy(x, s->x, nx * sizeof(double));
-    return 0;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    *enterEventMode = model_step_event(instance) != 0;
+    *terminateSimulation = 0;
+    return (ShellStatus)0;
 }
 
-__attribute__((unused)) static int shell_derivatives(Shell *s, double dx[], size_t nx)
+EXPORT ShellStatus FMI(SetTime)(ShellInstance instance, double time)
+{
+    ((Shell *)instance)->time = time;
+    return (ShellStatus)0;
+}
+
+/* the state and indicator calls: OK, or Error for a wrong size */
+EXPORT ShellStatus FMI(SetContinuousStates)(ShellInstance instance, const double x[], size_t nx)
 {
     if (nx != MODEL_NX)
-        return 3;
+        return (ShellStatus)3;
+    memcpy(((Shell *)instance)->x, x, nx * sizeof(double));
+    return (ShellStatus)0;
+}
+
+EXPORT ShellStatus FMI(GetContinuousStates)(ShellInstance instance, double x[], size_t nx)
+{
+    if (nx != MODEL_NX)
+        return (ShellStatus)3;
+    memcpy(x, ((Shell *)instance)->x, nx * sizeof(double));
+    return (ShellStatus)0;
+}
+
+#ifndef ME_OMIT_DERIVATIVES   /* a broken FMU for the bad-input tests */
+EXPORT ShellStatus FMI_DERIVATIVES(ShellInstance instance, double dx[], size_t nx)
+{
+    Shell *s = instance;
+    if (nx != MODEL_NX)
+        return (ShellStatus)3;
     model_derivatives(s, dx);
-    return 0;
+    return (ShellStatus)(s->failed ? 3 : 0);
 }
+#endif
 
-static int shell_indicators(Shell *s, double z[], size_t nz)
+EXPORT ShellStatus FMI(GetEventIndicators)(ShellInstance instance, double z[], size_t nz)
 {
     if (nz != MODEL_NZ)
-        return 3;
-    model_indicators(s, z);
-    return 0;
+        return (ShellStatus)3;
+    model_indicators(instance, z);
+    return (ShellStatus)0;
 }
 
-static void shell_nominals(double nominals[], size_t nx)
+EXPORT ShellStatus FMI(GetNominalsOfContinuousStates)(ShellInstance instance, double nominals[], size_t nx)
 {
+    (void)instance;
     for (size_t i = 0; i < nx; i++)
         nominals[i] = 1.0;
+    return (ShellStatus)0;
 }
 
 #if ME_FMI == 3
 /* ------------------------------------------------------------------ FMI 3 */
-EXPORT const char *fmi3GetVersion(void) { return "3.0"; }
-
 EXPORT fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String token, fmi3String resources,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage)
 {
     (void)token; (void)resources; (void)visible; (void)loggingOn;
     Shell *s = shell_new(instanceName);
-    if (s) {
-        s->environment = environment;
-        s->log = logMessage;
-    }
-    return s;
+    return glue_keep_logger(s, s ? &s->glue : NULL, environment, logMessage);
 }
-
-EXPORT void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
 
 EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
     fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
@@ -168,74 +203,12 @@ EXPORT fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean
     return fmi3OK;
 }
 
-EXPORT fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
-{
-    ((Shell *)instance)->initializing = 0;
-    model_initialize(instance);
-    return fmi3OK;
-}
-
-EXPORT fmi3Status fmi3EnterEventMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
-EXPORT fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
-EXPORT fmi3Status fmi3Terminate(fmi3Instance instance) { (void)instance; return fmi3OK; }
-EXPORT fmi3Status fmi3Reset(fmi3Instance instance) { (void)instance; return fmi3Error; }
-
 EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged, fmi3Boolean *valuesChanged,
     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
-    EventResult e;
-    shell_event(instance, &e);
-    *discreteStatesNeedUpdate = fmi3False;
-    *terminateSimulation = e.terminate ? fmi3True : fmi3False;
-    *nominalsChanged = fmi3False;
-    *valuesChanged = e.values_changed ? fmi3True : fmi3False;
-    *nextEventTimeDefined = e.next_defined ? fmi3True : fmi3False;
-    *nextEventTime = e.next_time;
-    return fmi3OK;
-}
-
-EXPORT fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-    fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    *enterEventMode = model_step_event(instance) ? fmi3True : fmi3False;
-    *terminateSimulation = fmi3False;
-    return fmi3OK;
-}
-
-EXPORT fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
-{
-    ((Shell *)instance)->time = time;
-    return fmi3OK;
-}
-
-EXPORT fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx)
-{
-    return (fmi3Status)shell_states_in(instance, x, nx);
-}
-
-EXPORT fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx)
-{
-    return (fmi3Status)shell_states_out(instance, x, nx);
-}
-
-#ifndef ME_OMIT_DERIVATIVES   /* a broken FMU for the bad-input tests */
-EXPORT fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[], size_t nx)
-{
-    return (fmi3Status)shell_derivatives(instance, dx, nx);
-}
-#endif
-
-EXPORT fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 z[], size_t nz)
-{
-    return (fmi3Status)shell_indicators(instance, z, nz);
-}
-
-EXPORT fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nx)
-{
-    (void)instance;
-    shell_nominals(nominals, nx);
+    shell_update(instance, discreteStatesNeedUpdate, terminateSimulation, nominalsChanged, valuesChanged,
+                 nextEventTimeDefined, nextEventTime);
     return fmi3OK;
 }
 
@@ -269,14 +242,7 @@ EXPORT fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference
     return (fmi3Status)shell_set(instance, vr, nvr, values);
 }
 
-EXPORT fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean on, size_t n, const fmi3String categories[])
-{
-    (void)instance; (void)on; (void)n; (void)categories;
-    return fmi3OK;
-}
-
 /* the rest of the FMI 3 API: present for importers that bind every function, never used */
-#define UNUSED(name) EXPORT int name(void) { return 3; }
 UNUSED(fmi3InstantiateCoSimulation) UNUSED(fmi3InstantiateScheduledExecution) UNUSED(fmi3DoStep)
 UNUSED(fmi3EnterStepMode) UNUSED(fmi3GetOutputDerivatives) UNUSED(fmi3ActivateModelPartition)
 UNUSED(fmi3DeserializeFMUState) UNUSED(fmi3EnterConfigurationMode) UNUSED(fmi3EvaluateDiscreteStates)
@@ -296,9 +262,6 @@ UNUSED(fmi3SetUInt16) UNUSED(fmi3SetUInt32) UNUSED(fmi3SetUInt64) UNUSED(fmi3Set
 
 #else
 /* ------------------------------------------------------------------ FMI 2 */
-EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
-EXPORT const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid, fmi2String resources,
     const fmi2CallbackFunctions *callbacks, fmi2Boolean visible, fmi2Boolean loggingOn)
 {
@@ -306,17 +269,9 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
     if (type != fmi2ModelExchange)
         return NULL;
     Shell *s = shell_new(instanceName);
-    if (s && callbacks)
-        s->callbacks = *callbacks;
-    return s;
+    return glue_keep_logger(s, s ? &s->glue : NULL, callbacks);
 }
 
-EXPORT void fmi2FreeInstance(fmi2Component c) { free(c); }
-EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[])
-{
-    (void)c; (void)on; (void)n; (void)categories;
-    return fmi2OK;
-}
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
@@ -324,76 +279,18 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
     ((Shell *)c)->time = startTime;
     return fmi2OK;
 }
+
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     ((Shell *)c)->initializing = 1;
     return fmi2OK;
 }
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{
-    ((Shell *)c)->initializing = 0;
-    model_initialize(c);
-    return fmi2OK;
-}
-EXPORT fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-EXPORT fmi2Status fmi2Reset(fmi2Component c) { (void)c; return fmi2Error; }
-EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
-EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
 {
-    EventResult e;
-    shell_event(c, &e);
-    info->newDiscreteStatesNeeded = fmi2False;
-    info->terminateSimulation = e.terminate ? fmi2True : fmi2False;
-    info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = e.values_changed ? fmi2True : fmi2False;
-    info->nextEventTimeDefined = e.next_defined ? fmi2True : fmi2False;
-    info->nextEventTime = e.next_time;
-    return fmi2OK;
-}
-
-EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                              fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    *enterEventMode = model_step_event(c) ? fmi2True : fmi2False;
-    *terminateSimulation = fmi2False;
-    return fmi2OK;
-}
-
-EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    ((Shell *)c)->time = time;
-    return fmi2OK;
-}
-
-EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
-{
-    return (fmi2Status)shell_states_in(c, x, nx);
-}
-
-EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
-{
-    return (fmi2Status)shell_states_out(c, x, nx);
-}
-
-#ifndef ME_OMIT_DERIVATIVES   /* a broken FMU for the bad-input tests */
-EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx)
-{
-    return (fmi2Status)shell_derivatives(c, dx, nx);
-}
-#endif
-
-EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz)
-{
-    return (fmi2Status)shell_indicators(c, z, nz);
-}
-
-EXPORT fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real nominals[], size_t nx)
-{
-    (void)c;
-    shell_nominals(nominals, nx);
+    shell_update(c, &info->newDiscreteStatesNeeded, &info->terminateSimulation,
+                 &info->nominalsOfContinuousStatesChanged, &info->valuesOfContinuousStatesChanged,
+                 &info->nextEventTimeDefined, &info->nextEventTime);
     return fmi2OK;
 }
 
@@ -407,7 +304,6 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     return (fmi2Status)shell_set(c, vr, nvr, value);
 }
 
-#define UNUSED(name) EXPORT int name(void) { return 3; }
 UNUSED(fmi2DeSerializeFMUstate) UNUSED(fmi2FreeFMUstate) UNUSED(fmi2GetBoolean)
 UNUSED(fmi2GetDirectionalDerivative) UNUSED(fmi2GetFMUstate) UNUSED(fmi2GetInteger)
 UNUSED(fmi2GetString) UNUSED(fmi2SerializeFMUstate) UNUSED(fmi2SerializedFMUstateSize)
