@@ -6,7 +6,10 @@ reads), the FMUs under resources/, and each component's parameter values as an .
 parameter set referenced from the .ssd. The run settings SSP does not carry (what to
 record, the indexes, the figures) travel in an annotation of type `org.fascdf.run`, so a
 fascdf export runs again with everything; a foreign .ssp gets defaults (record every
-output, no indexes).
+output, no indexes). A Model Exchange component's solver settings (solver, rtol, atol,
+max_substep, method) travel in its own ssd:Component annotation of type `org.fascdf.solver`
+(a fascdf:Solver element with one attribute per setting); a component without it gets the
+defaults.
 """
 from __future__ import annotations
 
@@ -31,6 +34,9 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 FASCDF = "urn:fascdf:run-settings"
 FASCDF_ANNOTATION = "org.fascdf.run"
+FASCDF_SOLVER_ANNOTATION = "org.fascdf.solver"
+#: the solver settings' attributes (fascdf.fmi.model_exchange.SolverSettings): text or numbers
+_SOLVER_TEXT, _SOLVER_NUMBERS = ("solver", "method"), ("rtol", "atol", "max_substep")
 NS = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "fascdf": FASCDF}
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -119,6 +125,13 @@ def export_ssp(system: Any, out_path: Path) -> Path:
             files[ssv_name] = _parameter_set(f"{name}_parameters", parameters, interface)
             bindings = ET.SubElement(component, _q("ssd", "ParameterBindings"))
             ET.SubElement(bindings, _q("ssd", "ParameterBinding"), source=ssv_name)
+        solver = system.solvers.get(name)
+        if solver is not None:
+            annotations = ET.SubElement(component, _q("ssd", "Annotations"))
+            annotation = ET.SubElement(annotations, _q("ssc", "Annotation"), type=FASCDF_SOLVER_ANNOTATION)
+            values = {key: getattr(solver, key) for key in (*_SOLVER_TEXT, *_SOLVER_NUMBERS)}
+            ET.SubElement(annotation, _q("fascdf", "Solver"),
+                          {key: _format(value) for key, value in values.items() if value is not None})
     connections = ET.SubElement(ssd_system, _q("ssd", "Connections"))
     for c in scenario.connections:
         connection = ET.SubElement(connections, _q("ssd", "Connection"), startElement=c.source[0],
@@ -177,6 +190,26 @@ def _parameter_values(root: ET.Element, where: str, field: str) -> dict[str, Any
     return values
 
 
+def _solver(component: ET.Element, where: str, name: str) -> dict[str, Any]:
+    """A component's solver settings from its org.fascdf.solver annotation ({}: none); the
+    values are checked against the FMU later, as a scenario file's are (fascdf.sim.solvers)."""
+    settings: dict[str, Any] = {}
+    for annotation in component.iterfind(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}"):
+        if annotation.get("type") != FASCDF_SOLVER_ANNOTATION:
+            continue
+        for element in annotation.iter(_q("fascdf", "Solver")):
+            for key, value in element.attrib.items():
+                if key in _SOLVER_TEXT:
+                    settings[key] = value
+                elif key in _SOLVER_NUMBERS:
+                    try:
+                        settings[key] = float(value)
+                    except ValueError:
+                        raise UserError(where, f"{name}.{FASCDF_SOLVER_ANNOTATION}.{key}", f"{value!r} is not a "
+                                        "number", f"give {key} as a decimal number, e.g. 1e-6") from None
+    return settings
+
+
 def load_ssp(path: Path, unpack_dir: Path | None = None) -> Scenario:
     """Read an .ssp (or a folder with SystemStructure.ssd) into a Scenario.
 
@@ -220,7 +253,7 @@ def load_ssp(path: Path, unpack_dir: Path | None = None) -> Scenario:
                 parameters.update(_parameter_values(ET.parse(ssv).getroot(), where, field))
             else:
                 parameters.update(_parameter_values(binding, where, field))
-        components[name] = Component(name, (folder / source).resolve(), parameters)
+        components[name] = Component(name, (folder / source).resolve(), parameters, _solver(element, where, name))
     connections = []
     for element in system.iterfind(f"{_q('ssd', 'Connections')}/{_q('ssd', 'Connection')}"):
         transformation = element.find(_q("ssc", "LinearTransformation"))
