@@ -328,11 +328,124 @@ def test_compiled_loop_runs_the_vendor_me_plant_with_the_same_bits(version: int,
     assert native_run.solvers["plant"]["steps"] == python_run.solvers["plant"]["steps"] == 2000
 
 
-def test_me_components_with_events_keep_the_python_loop(me_fmus: dict[str, Path], tmp_path: Path) -> None:
-    result = run_system(assemble(load_scenario(events_scenario(tmp_path, me_fmus["Events2"]))), loop="auto")
-    assert result.completed and result.loop == "python"
-    assert "ball: solver cvode (the compiled loop integrates rk4 only)" in result.loop_note
-    rk4 = events_scenario(tmp_path, me_fmus["Events2"], 'solver = "rk4"\nmax_substep = 1e-3')
-    result = run_system(assemble(load_scenario(rk4)), loop="auto")
-    assert result.completed and result.loop == "python"
-    assert "ball: event indicators (state events are handled in the Python loop)" in result.loop_note
+def same_runs(system: object) -> tuple:
+    """The system run by both loops: (python, native)."""
+    python_run, native_run = run_system(system, loop="python"), run_system(system, loop="native")
+    assert native_run.loop == "native" and python_run.loop == "python"
+    return python_run, native_run
+
+
+def assert_same_bits(python_run: object, native_run: object) -> None:
+    assert native_run.times.shape == python_run.times.shape
+    np.testing.assert_array_equal(native_run.times, python_run.times)
+    for name, values in python_run.signals.items():
+        np.testing.assert_array_equal(native_run.signals[name], values, err_msg=name)
+    assert native_run.solvers == python_run.solvers   # the same steps, evaluations and events
+
+
+#: the compiled loop with every kind of event: (solver settings, parameters); RK4 at 1e-3 s with
+#: tight renormalisation makes step events often, CVODE locates the bounces by its root finding
+EVENT_CASES = {"rk4": ('solver = "rk4"\nmax_substep = 1e-3', "renorm_tol = 1e-15"),
+               "cvode": ("rtol = 1e-8\natol = 1e-10", "renorm_tol = 1e-7")}
+#: the state events each solver handles over the 4 bounces (both loops alike): RK4 also counts the
+#: indicator's change from 0 (h put at 0 by the bounce) to positive in the sub-step after each
+STATE_EVENTS = {"rk4": 8, "cvode": 4}
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("solver", ["rk4", "cvode"])
+def test_compiled_loop_runs_events_with_the_same_bits(version: int, solver: str, me_fmus: dict[str, Path],
+                                                      tmp_path: Path) -> None:
+    settings, parameters = EVENT_CASES[solver]
+    system = assemble(load_scenario(events_scenario(tmp_path, me_fmus[f"Events{version}"], settings, parameters)))
+    python_run, native_run = same_runs(system)
+    assert python_run.completed and native_run.completed, (python_run.error, native_run.error)
+    assert_same_bits(python_run, native_run)
+    statistics = native_run.solvers["ball"]
+    print(f"FMI {version} {solver}: {statistics}")
+    assert statistics["state_events"] == STATE_EVENTS[solver] and statistics["time_events"] == 1
+    assert statistics["step_events"] > 0
+    assert native_run.signals["ball.bounces"][-1] == 4
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("solver", ["rk4", "cvode"])
+def test_compiled_loop_ends_at_terminate_like_the_python_loop(version: int, solver: str, me_fmus: dict[str, Path],
+                                                              tmp_path: Path) -> None:
+    settings, parameters = EVENT_CASES[solver]
+    path = events_scenario(tmp_path, me_fmus[f"Events{version}"], settings, f"{parameters}, terminate_time = 1.234")
+    python_run, native_run = same_runs(assemble(load_scenario(path)))
+    assert not native_run.completed and native_run.status == python_run.status == "failed"
+    assert native_run.error == python_run.error
+    assert "at t = 1.234: the FMU set terminateSimulation" in native_run.error
+    assert native_run.steps_done == python_run.steps_done == 123
+    assert_same_bits(python_run, native_run)
+
+
+#: (FMI version, solver, the failure's parameter, words of the error, steps done): a failure at
+#: t = 0.5 s in the step that ends there (49 done); NaN derivatives from 0.5 s make RK4's last stage
+#: of that step NaN, while CVODE (its last evaluation there before 0.5 s) fails in the step after
+FAILURES = [
+    (2, "rk4", "fail_time = 0.5", "fmi2GetDerivatives failed", 49),
+    (3, "cvode", "fail_time = 0.5", "fmi3GetContinuousStateDerivatives failed", 49),
+    (2, "cvode", "chatter_time = 0.5", "more than 100 event iterations at t = 0.5", 49),
+    (3, "rk4", "chatter_time = 0.5", "more than 100 event iterations at t = 0.5", 49),
+    (2, "cvode", "nan_time = 0.5", "cvode integration failed ([Error] cvode: CVODE failed at t = 0.5", 50),
+    (3, "rk4", "nan_time = 0.5", "ball.x at t = 0.5 s: became nan", 49),
+]
+
+
+@pytest.mark.parametrize(("version", "solver", "parameter", "words", "steps"), FAILURES)
+def test_compiled_loop_fails_like_the_python_loop(version: int, solver: str, parameter: str, words: str, steps: int,
+                                                  me_fmus: dict[str, Path], tmp_path: Path) -> None:
+    """A failed FMI call, an event iteration that never settles, a solver failure (CVODE) or a
+    NaN state (RK4): the same error at the same step, the same bits before it."""
+    settings, parameters = EVENT_CASES[solver]
+    path = events_scenario(tmp_path, me_fmus[f"Events{version}"], settings, f"{parameters}, {parameter}")
+    python_run, native_run = same_runs(assemble(load_scenario(path)))
+    print(f"FMI {version} {solver} {parameter}: {native_run.error}")
+    assert not python_run.completed and native_run.error == python_run.error
+    assert words in native_run.error
+    assert native_run.steps_done == python_run.steps_done == steps
+    assert_same_bits(python_run, native_run)
+
+
+def test_two_me_components_wired_in_the_compiled_loop(me_fmus: dict[str, Path], tmp_path: Path) -> None:
+    """ball (FMI 2, CVODE) feeds second (FMI 3, RK4) through a scale: the inputs change every
+    step, so second restarts every step in both loops."""
+    path = two_components(me_fmus, tmp_path)
+    path.write_text(path.read_text().replace(f'fmu = "{me_fmus["Events3"].as_posix()}"',
+                                             f'fmu = "{me_fmus["Events3"].as_posix()}"\nsolver = "rk4"\n'
+                                             'max_substep = 2e-3'))
+    system = assemble(load_scenario(path))
+    assert system.solvers["second"].solver == "rk4" and system.solvers["ball"].solver == "cvode"
+    python_run, native_run = same_runs(system)
+    assert python_run.completed and native_run.completed, (python_run.error, native_run.error)
+    assert_same_bits(python_run, native_run)
+
+
+def test_me_component_without_states_keeps_the_python_loop(me_fmus: dict[str, Path], tmp_path: Path) -> None:
+    from fascdf.sim.native_loop import load_library
+    from fascdf.sim.native_model_exchange import native_problem
+
+    class Stateless:
+        name, nx = "ball", 0
+
+    assert native_problem(Stateless(), load_library()) == "ball: no continuous states"
+
+
+def test_solver_settings_round_trip_through_ssp(me_fmus: dict[str, Path], tmp_path: Path) -> None:
+    from fmpy.ssp.ssd import read_ssd  # validates SystemStructure.ssd against the SSP 1.0 XSD
+
+    from fascdf.tools.ssp import export_ssp, load_ssp
+
+    path = two_components(me_fmus, tmp_path)
+    path.write_text(path.read_text().replace('fmu = "', 'method = "adams"\nrtol = 1e-7\natol = 1e-9\nfmu = "', 1)
+                    .replace(f'fmu = "{me_fmus["Events3"].as_posix()}"',
+                             f'fmu = "{me_fmus["Events3"].as_posix()}"\nsolver = "rk4"\nmax_substep = 2.5e-3'))
+    system = assemble(load_scenario(path))
+    assert system.solvers["ball"].method == "adams" and system.solvers["second"].max_substep == 2.5e-3
+    ssp = export_ssp(system, tmp_path / "events.ssp")
+    assert {c.name for c in read_ssd(str(ssp)).system.elements} == {"ball", "second"}
+    again = assemble(load_ssp(ssp, tmp_path / "unpacked"), {}, STOP, STEP)
+    assert again.solvers == system.solvers
