@@ -80,9 +80,9 @@ static int shell_get(Shell *s, const unsigned vr[], size_t n, double out[])
     if (MODEL_NZ > 0)
         model_indicators(s, &s->r[MODEL_INDICATOR_VR]);  /* FMI 3: the indicators too */
     for (size_t i = 0; i < n; i++) {
-        if (vr[i] < 1 || vr[i] > MODEL_NR)
+        if (vr[i] > MODEL_NR)
             return 3;
-        out[i] = s->r[vr[i]];
+        out[i] = vr[i] == 0 ? s->time : s->r[vr[i]];   /* 0: FMI 3's independent variable, time */
     }
     return 0;
 }
