@@ -40,11 +40,14 @@ VARIABLES = (
 )
 
 # Model Exchange (the compiled twin only; c/README.md): the continuous states are the estimate
-# vector [z1_hat, z2_hat, mu_hat] of (23). No output takes an input at the same instant, as in
-# Co-Simulation (where y_dot_hat uses the observer's own sample of y): y_dot_hat = z2_hat -
-# (sigma/a) z1_hat, the estimate of y in place of the sample.
+# vector [z1_hat, z2_hat, mu_hat] of (23). y_dot_hat = z2_hat - (sigma/a) y with the measured y,
+# as Section 4 defines it after (33): a direct feedthrough from the input y. (In Co-Simulation
+# y_dot_hat uses the observer's own sample of y at the step's end, so the declared dependency
+# is an over-approximation there, which only makes an importer more careful; the master orders
+# components by the feedthrough of outputs another component reads, so the Co-Simulation schedule
+# and bits are those of the twin: docs/paper-notes.md C7.)
 MODEL_EXCHANGE_OUTPUT_DEPENDENCIES = {"z1_hat": ("z1_hat",), "z2_hat": ("z2_hat",), "mu_hat": ("mu_hat",),
-                                      "d1_hat": ("mu_hat",), "y_dot_hat": ("z1_hat", "z2_hat")}
+                                      "d1_hat": ("mu_hat",), "y_dot_hat": ("y", "z2_hat")}
 _DESIGN = ("alpha", *(p.name for p in PHYSICAL_PARAMETERS), "q", "W", "S")
 MODEL_EXCHANGE_VARIABLES = (
     Variable("der(z1_hat)", "local", 0.0, "Derivative of z1_hat (23)", "rad/s", derivative="z1_hat",

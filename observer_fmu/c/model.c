@@ -176,7 +176,8 @@ void model_me_evaluate(fmu_instance *c)
 {
     const ob_observer *o = (const ob_observer *)c->model;
     *fmu_reals(c, V_d1_hat) = ob_d1_hat_of(o, fmu_reals(c, V_mu_hat));
-    *fmu_reals(c, V_y_dot_hat) = *fmu_reals(c, V_z2_hat) - o->kd * *fmu_reals(c, V_z1_hat); /* no feedthrough */
+    /* Section 4, after (33): the measured y (a direct feedthrough; docs/paper-notes.md C7) */
+    *fmu_reals(c, V_y_dot_hat) = *fmu_reals(c, V_z2_hat) - o->kd * *fmu_reals(c, V_y);
     derivatives(c);
 }
 
@@ -218,7 +219,7 @@ double model_me_partial(fmu_instance *c, int unknown, int known)
     }
     switch (u) {
     case V_d1_hat: return x == V_mu_hat && j - OB_M < o->design.q ? o->design.S[j - OB_M] : 0.0;
-    case V_y_dot_hat: return x == V_z2_hat ? 1.0 : x == V_z1_hat ? -o->kd : 0.0;
+    case V_y_dot_hat: return x == V_z2_hat ? 1.0 : x == V_y ? -o->kd : 0.0;
     default: return i >= 0 && i == j && x == u ? 1.0 : 0.0; /* an estimate is its own state */
     }
 }
