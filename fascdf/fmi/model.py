@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import zipfile
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
@@ -73,6 +73,17 @@ class FmuInterface:
 
     def outputs(self) -> list[str]:
         return [n for n, v in self.variables.items() if v.causality == "output"]
+
+
+def model_exchange_side(interface: FmuInterface) -> FmuInterface:
+    """The Model Exchange side of an FMU that offers both interfaces (its Model Exchange
+    modelIdentifier: FMI 2 and 3 may name the binaries differently); the interface itself
+    when it has none or is Model Exchange already. One modelDescription holds both, so the
+    variables and the model structure are the same."""
+    md = interface.model_description
+    if interface.model_exchange or md is None or md.modelExchange is None:
+        return interface
+    return replace(interface, kind="me", model_identifier=md.modelExchange.modelIdentifier)
 
 
 def optional_number(value: Any) -> float | None:

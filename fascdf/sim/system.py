@@ -13,7 +13,7 @@ import numpy as np
 
 from fascdf.errors import UserError
 from fascdf.fmi.loader import read_interface
-from fascdf.fmi.model import FmuInterface, Variable
+from fascdf.fmi.model import FmuInterface, Variable, model_exchange_side
 from fascdf.fmi.model_exchange import SolverSettings
 from fascdf.sim.indexes import IndexExpressionError, evaluate, evaluate_array
 from fascdf.sim.locations import resolve_fmu_reference
@@ -212,8 +212,10 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     check_recording_size(steps, scenario.record_interval, len(recorded), grid_where)
     _check_expressions(scenario, interfaces, recorded, where)
     _check_divergence_bounds(scenario, interfaces, where)
-    solvers = solver_settings(scenario, interfaces, h, where)
     mode = "continuous" if continuous else scenario.mode
+    if mode == "continuous":   # an FMU that offers both interfaces takes part with its Model Exchange side
+        interfaces = {name: model_exchange_side(i) for name, i in interfaces.items()}
+    solvers = solver_settings(scenario, interfaces, h, where)
     together = continuous_settings(scenario, interfaces, h, where, "--continuous" if continuous else
                                    "experiment.mode") if mode == "continuous" else None
     return System(scenario, interfaces, parameters, typed_overrides, schedule, steps, h, start,
