@@ -118,9 +118,6 @@ fmu_status fmu_reset(fmu_instance *c, const char *function);
 /* The continuous states: the variables some derivative in the table names (in the order of
    the derivatives, which is the order of ModelStructure/Derivatives), element by element. */
 int fmu_me_state_count(void);
-/* The scalar index of the i-th state and of its derivative. */
-int fmu_me_state_scalar(const fmu_instance *c, int i);
-int fmu_me_derivative_scalar(const fmu_instance *c, int i);
 /* Is variable v (table index) a continuous state? */
 int fmu_me_is_state(int v);
 

@@ -26,35 +26,23 @@ int fmu_me_state_count(void)
     return n;
 }
 
-/* The derivative variable and element of the i-th state (-1 if there is none). */
-static int derivative_of_state(int i, int *element)
+/* The scalar index of each state (or of its derivative), in state order (the order of the
+   derivatives in the table): one pass over the table for a whole vector. */
+typedef struct {
+    int variable, element;
+} state_cursor;
+
+static int next_state_scalar(const fmu_instance *c, state_cursor *at, int derivative)
 {
-    int v;
-    for (v = 0; v < FMU_MODEL.n_variables; ++v) {
-        const fmu_variable *x = &FMU_MODEL.variables[v];
-        int count = fmu_element_count(x);
-        if (!x->is_derivative) {
-            continue;
+    while (at->variable < FMU_MODEL.n_variables) {
+        const fmu_variable *x = &FMU_MODEL.variables[at->variable];
+        if (x->is_derivative && at->element < fmu_element_count(x)) {
+            return c->offset[derivative ? at->variable : x->state] + at->element++;
         }
-        if (i < count) {
-            *element = i;
-            return v;
-        }
-        i -= count;
+        at->variable += 1;
+        at->element = 0;
     }
-    return -1;
-}
-
-int fmu_me_state_scalar(const fmu_instance *c, int i)
-{
-    int element, v = derivative_of_state(i, &element);
-    return c->offset[FMU_MODEL.variables[v].state] + element;
-}
-
-int fmu_me_derivative_scalar(const fmu_instance *c, int i)
-{
-    int element, v = derivative_of_state(i, &element);
-    return c->offset[v] + element;
+    return -1; /* not reached: the caller checked the count */
 }
 
 int fmu_me_is_state(int v)
@@ -151,12 +139,13 @@ static int check_vector(fmu_instance *c, const char *function, unsigned mask, co
 
 fmu_status fmu_me_set_states(fmu_instance *c, const char *function, const double x[], size_t n)
 {
+    state_cursor at = { 0, 0 };
     size_t i;
     if (!check_vector(c, function, FMU_MASK(SET_CONTINUOUS_STATES), x, n, "states")) {
         return FMU_ERROR;
     }
     for (i = 0; i < n; ++i) {
-        c->real[fmu_me_state_scalar(c, (int)i)] = x[i];
+        c->real[next_state_scalar(c, &at, 0)] = x[i];
     }
     c->stale = 1;
     return FMU_OK;
@@ -164,25 +153,27 @@ fmu_status fmu_me_set_states(fmu_instance *c, const char *function, const double
 
 fmu_status fmu_me_get_states(fmu_instance *c, const char *function, double x[], size_t n)
 {
+    state_cursor at = { 0, 0 };
     size_t i;
     if (!check_vector(c, function, FMU_MASK(GET_CONTINUOUS_STATES), x, n, "states")) {
         return FMU_ERROR;
     }
     for (i = 0; i < n; ++i) {
-        x[i] = c->real[fmu_me_state_scalar(c, (int)i)];
+        x[i] = c->real[next_state_scalar(c, &at, 0)];
     }
     return FMU_OK;
 }
 
 fmu_status fmu_me_get_derivatives(fmu_instance *c, const char *function, double dx[], size_t n)
 {
+    state_cursor at = { 0, 0 };
     size_t i;
     if (!check_vector(c, function, FMU_MASK(GET_CONTINUOUS_STATES), dx, n, "derivatives")) {
         return FMU_ERROR;
     }
     fmu_me_refresh(c);
     for (i = 0; i < n; ++i) {
-        dx[i] = c->real[fmu_me_derivative_scalar(c, (int)i)];
+        dx[i] = c->real[next_state_scalar(c, &at, 1)];
     }
     return FMU_OK;
 }
