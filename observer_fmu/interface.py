@@ -41,11 +41,11 @@ VARIABLES = (
 
 # Model Exchange (the compiled twin only; c/README.md): the continuous states are the estimate
 # vector [z1_hat, z2_hat, mu_hat] of (23). y_dot_hat = z2_hat - (sigma/a) y with the measured y,
-# as Section 4 defines it after (33): a direct feedthrough from the input y. (In Co-Simulation
-# y_dot_hat uses the observer's own sample of y at the step's end, so the declared dependency
-# is an over-approximation there, which only makes an importer more careful; the master orders
-# components by the feedthrough of outputs another component reads, so the Co-Simulation schedule
-# and bits are those of the twin: docs/paper-notes.md C7.)
+# as Section 4 defines it after (33): a direct feedthrough from the input y. In Co-Simulation
+# y_dot_hat uses the observer's own sample of y at the step's end (no feedthrough); FMI 2 and 3
+# have one ModelStructure for both interfaces, so the build annotates the output with its
+# Co-Simulation dependencies (fascdf's <CoSimulationDependencies>, written wherever the Model
+# Exchange ones add an input), which fascdf's master reads: docs/paper-notes.md C7.
 MODEL_EXCHANGE_OUTPUT_DEPENDENCIES = {"z1_hat": ("z1_hat",), "z2_hat": ("z2_hat",), "mu_hat": ("mu_hat",),
                                       "d1_hat": ("mu_hat",), "y_dot_hat": ("y", "z2_hat")}
 _DESIGN = ("alpha", *(p.name for p in PHYSICAL_PARAMETERS), "q", "W", "S")

@@ -135,6 +135,16 @@ def test_interface_text_identical_to_pythonfmu(compiled_dirs: dict[int, Path], p
     # The twin's variables, character for character, then the Model Exchange locals (states that
     # are no output, state derivatives): the Co-Simulation interface is the twin's.
     c_variables, py_variables = section(c_xml, "ModelVariables"), section(py_xml, "ModelVariables")
+    # but for fascdf's annotation of an output whose Model Exchange feedthrough Co-Simulation
+    # does not have (the observer's y_dot_hat from y: docs/paper-notes.md C7)
+    annotation = re.compile(r"\n\t\t\t<Annotations>\n\t\t\t\t<(?:Tool name|Annotation type)=\"fascdf\">\n"
+                            r"\t\t\t\t\t<CoSimulationDependencies>[^<]*</CoSimulationDependencies>\n"
+                            r"\t\t\t\t</(?:Tool|Annotation)>\n\t\t\t</Annotations>")
+    annotated = annotation.findall(c_variables)
+    assert len(annotated) == (1 if block == "CdfObserver" else 0)
+    c_variables = annotation.sub("", c_variables)
+    if version == 3:   # the FMI 3 element had no children but the annotation
+        c_variables = re.sub(r'(<Float64 name="y_dot_hat"[^>]*)>\n\t\t</Float64>', r"\1/>", c_variables)
     assert c_variables.startswith(py_variables)
     extra = c_variables[len(py_variables):]
     assert extra.count('causality="local"') == len(re.findall(r'<(?:ScalarVariable|Float64) ', extra)) > 0

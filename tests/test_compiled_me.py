@@ -415,19 +415,22 @@ def test_co_simulation_still_refuses_directional_derivatives(compiled_dirs: dict
 def test_the_masters_schedule_sees_the_twins_dependencies(compiled_dirs: dict[int, Path],
                                                           python_dirs: dict[int, Path], version: int,
                                                           block: str) -> None:
-    """The Model Exchange dependencies add continuous states to the outputs and one input: the
-    observer's y_dot_hat = z2_hat - (sigma/a) y (docs/paper-notes.md C7), an output no component
-    reads, which orders nothing (tests/test_continuous_loop.py checks the schedule); so a
-    Co-Simulation master orders and holds the compiled blocks as it does their twins; the
-    locals' initial dependencies do not order components."""
+    """The Model Exchange dependencies add continuous states to the outputs and one input, the
+    observer's y_dot_hat = z2_hat - (sigma/a) y (docs/paper-notes.md C7), which fascdf's
+    <CoSimulationDependencies> annotation takes back for the Co-Simulation side: so a
+    Co-Simulation master orders and holds the compiled blocks as it does their twins, and the
+    continuous mode (their Model Exchange side) sees the feedthrough; the locals' initial
+    dependencies do not order components."""
     from fascdf.fmi.loader import read_interface
+    from fascdf.fmi.model import model_exchange_side
 
     compiled = read_interface(fmu_of(compiled_dirs, version, block), "test", block)
     twin = read_interface(python_dirs[version] / f"{block}.fmu", "test", block)
+    assert compiled.output_dependencies == twin.output_dependencies
     expected = dict(twin.output_dependencies)
     if block == "CdfObserver":
         assert expected["y_dot_hat"] == ()
         expected["y_dot_hat"] = ("y",)
-    assert compiled.output_dependencies == expected
+    assert model_exchange_side(compiled).output_dependencies == expected
     assert compiled.initial_dependencies == {n: d for n, d in twin.initial_dependencies.items()
                                              if twin.variables[n].causality == "output"}

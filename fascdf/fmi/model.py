@@ -63,6 +63,9 @@ class FmuInterface:
     model_description: Any = field(repr=False, compare=False)
     #: "cs" (Co-Simulation) or "me" (Model Exchange only: the master integrates it, fascdf.fmi.model_exchange)
     kind: str = "cs"
+    #: an FMU with both interfaces whose Co-Simulation dependencies are fewer (fascdf's annotation):
+    #: its Model Exchange side's output dependencies (the ModelStructure's); None: the same
+    model_exchange_dependencies: dict[str, tuple[str, ...]] | None = field(default=None, compare=False)
 
     @property
     def model_exchange(self) -> bool:
@@ -78,12 +81,15 @@ class FmuInterface:
 def model_exchange_side(interface: FmuInterface) -> FmuInterface:
     """The Model Exchange side of an FMU that offers both interfaces (its Model Exchange
     modelIdentifier: FMI 2 and 3 may name the binaries differently); the interface itself
-    when it has none or is Model Exchange already. One modelDescription holds both, so the
-    variables and the model structure are the same."""
+    when it has none or is Model Exchange already. One modelDescription holds both: the same
+    variables, and the ModelStructure's dependencies (which the Co-Simulation side may narrow
+    with fascdf's annotation, `co_simulation_dependencies`)."""
     md = interface.model_description
     if interface.model_exchange or md is None or md.modelExchange is None:
         return interface
-    return replace(interface, kind="me", model_identifier=md.modelExchange.modelIdentifier)
+    dependencies = interface.model_exchange_dependencies or interface.output_dependencies
+    return replace(interface, kind="me", model_identifier=md.modelExchange.modelIdentifier,
+                   output_dependencies=dependencies, model_exchange_dependencies=None)
 
 
 def optional_number(value: Any) -> float | None:
@@ -91,10 +97,10 @@ def optional_number(value: Any) -> float | None:
     return None if value in (None, "") else float(value)
 
 
-def declared_choices(path: Path) -> dict[str, tuple[str, ...]]:
-    """Variable name -> the values it accepts, from fascdf's annotation (fmpy does not read
-    variable annotations): FMI 2 `<Annotations><Tool name="fascdf"><Choices>a b</Choices>`,
-    FMI 3 `<Annotations><Annotation type="fascdf"><Choices>`. Empty for other FMUs."""
+def _fascdf_annotation(path: Path, tag: str) -> dict[str, tuple[str, ...]]:
+    """Variable name -> the words of fascdf's annotation `tag` of that variable (fmpy does not
+    read variable annotations): FMI 2 `<Annotations><Tool name="fascdf"><TAG>a b</TAG>`, FMI 3
+    `<Annotations><Annotation type="fascdf"><TAG>`. Empty for other FMUs."""
     try:
         with zipfile.ZipFile(path) as archive:
             root = ElementTree.fromstring(archive.read("modelDescription.xml"))
@@ -105,10 +111,23 @@ def declared_choices(path: Path) -> dict[str, tuple[str, ...]]:
     for variable in variables if variables is not None else ():
         for tool in variable.findall("Annotations/*"):
             if ANNOTATION_TOOL in (tool.get("name"), tool.get("type")):
-                choices = tool.find("Choices")
-                if choices is not None and choices.text and choices.text.split():
-                    out[variable.get("name")] = tuple(choices.text.split())
+                found = tool.find(tag)
+                if found is not None:
+                    out[variable.get("name")] = tuple((found.text or "").split())
     return out
+
+
+def declared_choices(path: Path) -> dict[str, tuple[str, ...]]:
+    """Variable name -> the values it accepts, from fascdf's `<Choices>` annotation."""
+    return {name: words for name, words in _fascdf_annotation(path, "Choices").items() if words}
+
+
+def co_simulation_dependencies(path: Path) -> dict[str, tuple[str, ...]]:
+    """Output name -> the inputs it depends on in Co-Simulation, where fewer than in the one
+    ModelStructure that FMI 2 and 3 give both interfaces (fascdf's `<CoSimulationDependencies>`
+    annotation of the compiled blocks: the observer's y_dot_hat feeds through from y in Model
+    Exchange only, docs/paper-notes.md C7)."""
+    return _fascdf_annotation(path, "CoSimulationDependencies")
 
 
 def complete_dependencies(variables: dict[str, Variable], outputs_deps: dict[str, tuple[str, ...]],
@@ -154,8 +173,21 @@ def interface_of(path: Path, md: Any, variables: dict[str, Variable],
     step = optional_number(experiment.stepSize) if experiment is not None else None
     kind = "cs" if md.coSimulation is not None else "me"
     identifier = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
+    structure = None
+    if kind == "cs" and md.modelExchange is not None:
+        declared = co_simulation_dependencies(path)
+        if declared:   # the Co-Simulation side's own; the ModelStructure's kept for its Model Exchange side
+            structure = dict(outputs_deps)
+
+            def keys(name: str) -> list[str]:
+                return keys_of.get(name, []) if keys_of is not None else [name]
+
+            for name, inputs in declared.items():
+                for key in keys(name):
+                    outputs_deps[key] = tuple(k for i in inputs for k in keys(i) if k in variables)
     return FmuInterface(path=path, model_name=md.modelName, kind=kind,
                         model_identifier=identifier, fmi_version=md.fmiVersion,
                         guid=md.guid, variables=variables, output_dependencies=outputs_deps,
                         initial_dependencies=initial_deps, default_step=step,
-                        sha256=file_sha256(path), model_description=md)
+                        sha256=file_sha256(path), model_description=md,
+                        model_exchange_dependencies=structure)

@@ -1,18 +1,14 @@
 """The co-simulation schedule, derived from the FMUs' declared dependencies.
 
 Per communication step [t_k, t_k+1]:
-- a connection into an input that feeds through to one of the target's *connected* outputs
-  (one that another component reads) is *direct*: the target is stepped after the source
-  and reads the source's output at t_k+1 (Gauss-Seidel, zero delay). This is how a sampled
-  controller computes u(t_k+1) from y(t_k+1) without a step of delay.
-- a connection into any other input is *held*: the target reads the source's output at t_k
-  and holds it over the step (the zero-order hold that FMI 2 Co-Simulation assumes). Its
-  effect on the target's outputs appears at t_k+1, as it physically must; no algebraic
-  dependency is lost. An output that feeds through from the input but that no connection
-  reads (only recorded) orders nothing, as in the graph of connected variables that the
-  algebraic-loop check walks: stepping the target after the source would hand it the input
-  of t_k+1 over the whole step for the sake of a recorded value. (The compiled observer's
-  y_dot_hat, a feedthrough from y in Model Exchange: docs/paper-notes.md C7.)
+- a connection into an input that feeds through to one of the target's outputs is
+  *direct*: the target is stepped after the source and reads the source's output at
+  t_k+1 (Gauss-Seidel, zero delay). This is how a sampled controller computes u(t_k+1)
+  from y(t_k+1) without a step of delay.
+- a connection into an input that feeds through to nothing is *held*: the target reads
+  the source's output at t_k and holds it over the step (the zero-order hold that FMI 2
+  Co-Simulation assumes). Its effect on the target's outputs appears at t_k+1, as it
+  physically must; no algebraic dependency is lost.
 Inputs are set only before a doStep, outputs read only after one: FMI 2 forbids
 fmi2GetReal after fmi2SetReal without a doStep in step mode. In initialisation mode,
 where it is allowed, components are initialised in the order of their initial-unknown
@@ -74,11 +70,6 @@ def feeds_through(interface: FmuInterface, input_name: str, initial: bool = Fals
     return [out for out, deps in table.items() if input_name in deps]
 
 
-def connected_outputs(connections: list[Connection]) -> set[tuple[str, str]]:
-    """(component, output) of every output that some connection reads."""
-    return {c.source for c in connections}
-
-
 def find_algebraic_loop(interfaces: dict[str, FmuInterface], connections: list[Connection],
                         initial: bool = False) -> list[str] | None:
     """A cycle in the variable graph (connections plus feedthrough), as variable names."""
@@ -136,19 +127,13 @@ def build_schedule(interfaces: dict[str, FmuInterface], connections: list[Connec
     links = []
     step_before: dict[str, set[str]] = {}
     init_before: dict[str, set[str]] = {}
-    read = connected_outputs(connections)
     for c in connections:
         target = interfaces[c.target[0]]
-        every = feeds_through(target, c.target[1])
-        through = [out for out in every if (c.target[0], out) in read]
+        through = feeds_through(target, c.target[1])
         if through:
-            reason = f"{c.target[0]}.{', '.join(every)} depend(s) on {c.target[1]} at the same instant"
+            reason = f"{c.target[0]}.{', '.join(through)} depend(s) on {c.target[1]} at the same instant"
             links.append(Link(c, True, reason))
             step_before.setdefault(c.target[0], set()).add(c.source[0])
-        elif every:
-            links.append(Link(c, False, f"{c.target[0]}.{', '.join(every)} depend(s) on {c.target[1]} at the same "
-                              "instant, but no component reads it (recorded only: its value is the one "
-                              f"{c.target[0]} reports after its step)"))
         else:
             links.append(Link(c, False, f"no output of {c.target[0]} depends on {c.target[1]} at the same instant"))
         if feeds_through(target, c.target[1], initial=True):

@@ -200,6 +200,9 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     scenario, interfaces = read_components(scenario, swaps or {})
     parameters, typed_overrides = typed_parameters(scenario, interfaces, overrides or {})
     warnings = _check_connections(scenario.connections, interfaces, where)
+    mode = "continuous" if continuous else scenario.mode
+    if mode == "continuous":   # an FMU that offers both interfaces takes part with its Model Exchange side
+        interfaces = {name: model_exchange_side(i) for name, i in interfaces.items()}
     try:
         schedule = build_schedule(interfaces, scenario.connections)
     except ScheduleError as error:
@@ -212,9 +215,6 @@ def assemble(scenario: Scenario, overrides: dict[str, str] | None = None,
     check_recording_size(steps, scenario.record_interval, len(recorded), grid_where)
     _check_expressions(scenario, interfaces, recorded, where)
     _check_divergence_bounds(scenario, interfaces, where)
-    mode = "continuous" if continuous else scenario.mode
-    if mode == "continuous":   # an FMU that offers both interfaces takes part with its Model Exchange side
-        interfaces = {name: model_exchange_side(i) for name, i in interfaces.items()}
     solvers = solver_settings(scenario, interfaces, h, where)
     together = continuous_settings(scenario, interfaces, h, where, "--continuous" if continuous else
                                    "experiment.mode") if mode == "continuous" else None

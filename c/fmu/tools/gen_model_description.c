@@ -66,6 +66,78 @@ static const int *dependencies_of(const fmu_variable *x)
     return model_exchange && x->me_dependencies != NULL ? x->me_dependencies : x->output_dependencies;
 }
 
+static int is_input(int v)
+{
+    return FMU_MODEL.variables[v].causality == FMU_INPUT;
+}
+
+/* Does the output depend on an input in Model Exchange that it does not depend on in
+   Co-Simulation? One ModelStructure holds both interfaces; such an output gets fascdf's
+   annotation <CoSimulationDependencies>, the inputs it depends on in Co-Simulation, so that
+   fascdf's Co-Simulation master schedules the block as its twin (docs/paper-notes.md C7). */
+static int co_simulation_dependencies_differ(const fmu_variable *x)
+{
+    const int *me = x->me_dependencies, *cs = x->output_dependencies;
+    int i, j, found;
+    if (!model_exchange || x->causality != FMU_OUTPUT || me == NULL || cs == NULL) {
+        return 0;
+    }
+    for (i = 0; me[i] != FMU_END; ++i) {
+        if (!is_input(me[i])) {
+            continue;
+        }
+        for (found = 0, j = 0; cs[j] != FMU_END; ++j) {
+            found |= cs[j] == me[i];
+        }
+        if (!found) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The names (FMI 2: of every element) of the inputs an output depends on in Co-Simulation. */
+static void put_co_simulation_dependencies(const fmu_variable *x)
+{
+    const int *cs = x->output_dependencies;
+    int j, k, first = 1;
+    printf("<CoSimulationDependencies>");
+    for (j = 0; cs[j] != FMU_END; ++j) {
+        const fmu_variable *input = &FMU_MODEL.variables[cs[j]];
+        int count = fmi_version == 2 ? fmu_element_count(input) : 1;
+        if (!is_input(cs[j])) {
+            continue;
+        }
+        for (k = 0; k < count; ++k, first = 0) {
+            if (fmi_version == 2 && input->rows > 0) {
+                printf("%s%s[%d]", first ? "" : " ", input->name, k + 1);
+            } else {
+                printf("%s%s", first ? "" : " ", input->name);
+            }
+        }
+    }
+    printf("</CoSimulationDependencies>\n");
+}
+
+/* fascdf's annotations of a variable (FMI 2: Tool, FMI 3: Annotation), if it has any. */
+static void annotations(const fmu_variable *x)
+{
+    int differ = co_simulation_dependencies_differ(x);
+    if (x->choices == NULL && !differ) {
+        return;
+    }
+    printf(fmi_version == 2 ? "\t\t\t<Annotations>\n\t\t\t\t<Tool name=\"fascdf\">\n"
+                            : "\t\t\t<Annotations>\n\t\t\t\t<Annotation type=\"fascdf\">\n");
+    if (x->choices != NULL) {
+        printf("\t\t\t\t\t<Choices>%s</Choices>\n", x->choices);
+    }
+    if (differ) {
+        printf("\t\t\t\t\t");
+        put_co_simulation_dependencies(x);
+    }
+    printf(fmi_version == 2 ? "\t\t\t\t</Tool>\n\t\t\t</Annotations>\n" : "\t\t\t\t</Annotation>\n\t\t\t</Annotations>\n");
+}
+
 static void put_escaped(const char *text)
 {
     for (; *text != '\0'; ++text) {
@@ -293,10 +365,7 @@ static void fmi2_variables(void)
             case FMU_BOOLEAN: break;
             }
             printf("/>\n");
-            if (x->choices != NULL) {
-                printf("\t\t\t<Annotations>\n\t\t\t\t<Tool name=\"fascdf\">\n\t\t\t\t\t<Choices>%s</Choices>\n"
-                       "\t\t\t\t</Tool>\n\t\t\t</Annotations>\n", x->choices);
-            }
+            annotations(x);
             printf("\t\t</ScalarVariable>\n");
         }
     }
@@ -409,7 +478,8 @@ static void fmi3_variables(void)
            "causality=\"independent\" variability=\"continuous\" unit=\"s\"/>\n");
     for (v = 0; v < FMU_MODEL.n_variables; ++v) {
         const fmu_variable *x = &FMU_MODEL.variables[v];
-        int count = fmu_element_count(x), children = x->rows > 0 || x->type == FMU_STRING;
+        int count = fmu_element_count(x);
+        int children = x->rows > 0 || x->type == FMU_STRING || co_simulation_dependencies_differ(x);
         printf("\t\t<%s", fmi3_type_element(x->type));
         attribute("name", x->name);
         printf(" valueReference=\"%d\"", v + 1);
@@ -442,10 +512,7 @@ static void fmi3_variables(void)
             continue;
         }
         printf(">\n");
-        if (x->choices != NULL) { /* the schema puts Annotations before Start and Dimension */
-            printf("\t\t\t<Annotations>\n\t\t\t\t<Annotation type=\"fascdf\">\n\t\t\t\t\t<Choices>%s</Choices>\n"
-                   "\t\t\t\t</Annotation>\n\t\t\t</Annotations>\n", x->choices);
-        }
+        annotations(x); /* the schema puts Annotations before Start and Dimension */
         if (x->type == FMU_STRING) {
             printf("\t\t\t<Start");
             attribute("value", x->string_start);
