@@ -64,7 +64,10 @@ def our_run(name: str, fmu_dir: Path, folder: Path, stop_time: float | None = No
     return system, result, compared_signals(result), compute_indexes(system, result)
 
 
-def assert_signals_agree(name: str, result, signals: dict[str, np.ndarray]) -> None:
+def assert_signals_agree(name: str, result, signals: dict[str, np.ndarray],
+                         tolerance: dict[str, float] | None = None) -> None:
+    """The run's signals at the reference's rows within tolerance (default: the co-simulation's)."""
+    tolerance = SIGNAL_TOLERANCE if tolerance is None else tolerance
     table = reference_signals(name)
     rows = table[table[:, 0] <= result.times[-1] + 1e-9]
     # our row k is t = k h; the reference's rows are every DECIMATION steps from t = DECIMATION h
@@ -72,7 +75,7 @@ def assert_signals_agree(name: str, result, signals: dict[str, np.ndarray]) -> N
     assert np.allclose(result.times[ours_at], rows[:, 0], rtol=0, atol=1e-12)
     for column, key in enumerate(generate.SIGNALS, start=1):
         deviation = np.max(np.abs(signals[key][ours_at] - rows[:, column]))
-        assert deviation <= SIGNAL_TOLERANCE[key], (name, key, deviation)
+        assert deviation <= tolerance[key], (name, key, deviation)
 
 
 def test_scenarios_have_the_reference_parameters() -> None:

@@ -15,6 +15,7 @@
 #define _POSIX_C_SOURCE 200809L
 
 #include "master_loop.h"
+#include "transfers.h"
 
 #include <errno.h>
 #include <math.h>
@@ -86,7 +87,7 @@ static void wait_for_slot(ml_system *s, int64_t k)
         s->lateness[k] = lateness;
 }
 
-static fmi3Status transfer_set(const ml_component *c, const ml_transfer *t)
+fmi3Status ml_transfer_set(const ml_component *c, const ml_transfer *t)
 {
     if (t->n_positions > 0) {
         if (t->fmi_type == ML_FLOAT32) {
@@ -109,7 +110,7 @@ static fmi3Status transfer_set(const ml_component *c, const ml_transfer *t)
         (fmi3Instance)c->instance, t->vrs, t->nvr, (const fmi3Float64 *)t->raw, t->n_raw);
 }
 
-static fmi3Status transfer_get(const ml_component *c, const ml_transfer *t)
+fmi3Status ml_transfer_get(const ml_component *c, const ml_transfer *t)
 {
     fmi3Status status;
     if (c->fmi_version == 2)
@@ -162,7 +163,7 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
         c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
     if (c->n_in > 0) {
         for (int32_t p = 0; p < c->n_sets; p++) {
-            const fmi3Status status = transfer_set(c, &c->sets[p]);
+            const fmi3Status status = ml_transfer_set(c, &c->sets[p]);
             if (status > fmi3Warning)
                 return fail_status(out, i, ML_CALL_SET, p, (int)status);
         }
@@ -194,7 +195,7 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
     }
     if (c->n_out > 0) {
         for (int32_t p = 0; p < c->n_gets; p++) {
-            status = transfer_get(c, &c->gets[p]);
+            status = ml_transfer_get(c, &c->gets[p]);
             if (status > fmi3Warning)
                 return fail_status(out, i, ML_CALL_GET, p, (int)status);
         }

@@ -102,11 +102,19 @@ def choose_loop(system: System, requested: str = "auto") -> tuple[str, str | Non
     "native" insists (UserError when it cannot); "python" is the Python loop."""
     if requested not in LOOPS:
         raise UserError("--loop", requested, "unknown loop", "use native or python")
-    if requested == "python" or system.mode == "continuous":
+    if requested == "python":
         return "python", None
-    from fascdf.sim.native_loop import native_problem
+    if system.mode == "continuous":   # the compiled continuous loop (fascdf.sim.native_continuous)
+        from fascdf.sim.native_continuous import native_problem as continuous_problem
+        from fascdf.sim.native_continuous import solver_problem
 
-    problem = native_problem(system)
+        if requested == "auto" and solver_problem(system):
+            return "python", None     # CVODE, state events: the Python loop is the continuous mode's own
+        problem = continuous_problem(system)
+    else:
+        from fascdf.sim.native_loop import native_problem
+
+        problem = native_problem(system)
     if problem is None:
         return "native", None
     if requested == "native":
@@ -162,7 +170,7 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         if on_initialised is not None:
             on_initialised()
         plans = build_plans(system, instances, slot_of, per_slot_bounds)
-        if chosen == "native":
+        if chosen == "native" and system.mode != "continuous":
             from fascdf.sim.native_loop import load_library
             from fascdf.sim.native_model_exchange import attach, native_problem
 
@@ -182,8 +190,10 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         run_loop = _run_native if chosen == "native" else _run_python
         if system.mode == "continuous":
             from fascdf.sim.continuous import run_continuous
+            from fascdf.sim.native_continuous import run_native_continuous
 
-            run_loop = functools.partial(run_continuous, check_outputs=_check_outputs, messages=_messages)
+            run_loop = functools.partial(run_native_continuous if chosen == "native" else run_continuous,
+                                         check_outputs=_check_outputs, messages=_messages)
         outcome = run_loop(system, plans, current, per_slot_bounds, Recording(times, samples, record_slots, interval),
                            state, stop_request, progress, progress_every, realtime)
         if outcome is not None:

@@ -132,14 +132,16 @@ class NativeLoop:
 
     def __init__(self, plans: list[ComponentPlan], current: list[float], bounds: list[float],
                  recording: Recording, rows: int, start: float, step: float, stop_flag: ctypes.c_int32,
-                 period: float, steps: int) -> None:
+                 period: float, steps: int, entries: list[NativeEntry] | None = None) -> None:
+        """entries: each plan's doStep entry (default: its instance's native_entry(); the
+        continuous loop, fascdf.sim.native_continuous, steps none)."""
         self.library = load_library()
         self.plans = plans
         self._keep: list[Any] = []
         self.transfers: list[tuple[list[NativeTransfer], list[NativeTransfer]]] = []
         components = (_Component * max(len(plans), 1))()
         for i, plan in enumerate(plans):
-            entry = plan.instance.native_entry()
+            entry = plan.instance.native_entry() if entries is None else entries[i]
             if entry is None:
                 raise LoopLibraryUnavailable(f"{plan.instance.name}: its FMI calls are traced")
             components[i] = self._component(plan, entry)
