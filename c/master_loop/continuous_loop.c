@@ -234,7 +234,9 @@ static int rk4_step(mc_run_state *r, double t, const double *xs, double h, doubl
 }
 
 /* The point reached evaluated, then every component's CompletedIntegratorStep; *enter: one
-   of them asked for Event Mode (a step event). */
+   of them asked for Event Mode (a step event). The evaluation set the time and states of the
+   components that have states (a component without sets only its time here, as the Python
+   loop's completed_function does). */
 static int completed(mc_run_state *r, double t, const double *x, bool *enter)
 {
     if (evaluate(r, t, x))
@@ -245,7 +247,7 @@ static int completed(mc_run_state *r, double t, const double *x, bool *enter)
     const int32_t n = r->m->system->n_components;
     for (int32_t i = 0; i < n; i++) {
         const mc_component *c = &r->m->components[i];
-        if (set_time(r, i, t) || (c->nx > 0 && set_states(r, i, x)))
+        if (c->nx == 0 && set_time(r, i, t))
             return 1;
         int status;
         bool asks, terminate;
