@@ -129,6 +129,44 @@ def results_alpha() -> str:
     return "\n".join(lines) + "\n"
 
 
+CONTINUOUS = "docs/data/continuous_loop.json"   # docs/data/make_continuous_loop.py
+CONTINUOUS_RUNS = {"sampled": "sampled (`fascdf run paper_sim_d2_c`): u held over each step",
+                   "continuous": "continuous (`--continuous`): RK4 at 1e-4 s, u continuous"}
+
+
+def results_continuous() -> str:
+    """The continuous paper loop against the sampled one, both against the monolithic reference."""
+    runs = load(CONTINUOUS)["runs"]
+    lines = ["| run | " + " | ".join(INDEXES) + " | max \\|beta - ref\\| [rad] | max \\|delta - ref\\| [rad/s] "
+             "| max \\|d1~ - ref\\| [rad/s^2] | max \\|u - ref\\| [N m] |", "|---|---|---|---|---|---|---|---|---|"]
+    for key, label in CONTINUOUS_RUNS.items():
+        run = runs[key]
+        signals = run["signal_max_abs_deviation"]
+        lines.append(f"| {label} | " + " | ".join(sig(run["relative_to_reference"][k], 2) for k in INDEXES) + " | "
+                     + " | ".join(sig(signals[k], 2) for k in ("beta", "delta", "d1_tilde", "u")) + " |")
+    sampled, continuous = (runs[key]["relative_to_reference"] for key in ("sampled", "continuous"))
+    ratios = {k: abs(sampled[k]) / max(abs(continuous[k]), 1e-300) for k in INDEXES}
+    events = runs["continuous"]["solver"]["time_events"]
+    lines += ["", "The continuous loop is closer to the reference by a factor of "
+              + ", ".join(f"{ratios[k]:.3g} ({k})" for k in INDEXES)
+              + f"; it stopped at {events} time events (d2's kinks).", ""]
+    return "\n".join(lines)
+
+
+def continuous_loop_speed() -> str:
+    name, document = newest("continuous_loop-*.json")
+    median, factor = document["median_wall_s"], document["real_time_factor"]
+    cpu, cpu_factor = document["median_cpu_s"], document["cpu_real_time_factor"]
+    lines = ["| run | median wall time [s] | real-time factor | median CPU time [s] | simulated time / CPU time |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {label} | {median[key]:.2f} | {factor[key]:.1f} | {cpu[key]:.2f} | {cpu_factor[key]:.1f} |"
+              for key, label in CONTINUOUS_RUNS.items()]
+    lines += ["", f"{document['stop_time']:g} s at a 1e-4 s output interval, median of {document['repeats']}; "
+              f"continuous against sampled wall time {document['ratio_continuous_to_sampled']:.2f}; load average "
+              f"{document['load_average'][0]:.1f} ([`{name}`](../{name}))."]
+    return "\n".join(lines) + "\n"
+
+
 # -- performance (docs/performance.md) ---------------------------------------------------------
 def newest(pattern: str) -> tuple[str, Any]:
     """The newest dated result file matching pattern (names end in -YYYY-MM-DD.json)."""
@@ -450,6 +488,8 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "results-no-d2": results_no_d2,
     "results-d1-windows": results_d1_windows,
     "results-alpha": results_alpha,
+    "results-continuous": results_continuous,
+    "continuous-loop-speed": continuous_loop_speed,
     "rig-links-table": rig_links_table,
     "rig-links-advice": rig_links_advice,
     "rig-links-limits": rig_links_limits,

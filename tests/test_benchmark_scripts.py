@@ -106,3 +106,13 @@ def test_me_plant_writes_its_rows(tmp_path: Path) -> None:
     assert all(run["completed"] for runs in document["runs"].values() for run in runs)
     assert document["runs"]["vendor_me_plant"][0]["loop"] == "native"   # the compiled loop integrates it
     assert document["ratio_vendor_to_pythonfmu_plant"] > 0
+
+
+def test_continuous_loop_times_both_loops(tmp_path: Path, compiled_dirs: dict[int, Path]) -> None:
+    document = run_script("continuous_loop.py", tmp_path / "continuous.json", "--stop-time", "0.01", "--repeats", "1",
+                          "--fmu-dir", str(compiled_dirs[2]))
+    runs = document["runs"]
+    assert [(r[0]["mode"], r[0]["loop"]) for r in (runs["sampled"], runs["continuous"])] == [
+        ("cosimulation", "native"), ("continuous", "native")]
+    assert runs["continuous"][0]["solver"]["steps"] == 100 and runs["sampled"][0]["solver"] is None
+    assert document["real_time_factor"]["continuous"] > 0 and "relative_to_reference" not in document
