@@ -127,23 +127,35 @@ static int set_states(mc_run_state *r, int32_t i, const double *x)
 
 /* The connections at the point set before: in step order each component's inputs, then its
    outputs published; then every held input once more (Flattened.evaluate's two passes). */
+/* Component i's inputs into the FMU (its in_values as they are). */
+static int set_inputs(mc_run_state *r, int32_t i)
+{
+    ml_component *c = &r->m->system->components[i];
+    for (int32_t p = 0; c->n_in > 0 && p < c->n_sets; p++) {
+        const fmi3Status status = ml_transfer_set(c, &c->sets[p]);
+        if (status > fmi3Warning)
+            return fail_transfer(r, i, ML_CALL_SET, p, (int)status);
+    }
+    return 0;
+}
+
+static void take_held(ml_component *c, const double *current)
+{
+    for (int32_t j = 0; j < c->n_held; j++)
+        c->in_values[c->held_position[j]] = current[c->held_slot[j]] * c->held_scale[j];
+}
+
 static int exchange(mc_run_state *r)
 {
     ml_system *s = r->m->system;
     double *current = s->current;
     for (int32_t i = 0; i < s->n_components; i++) {
         ml_component *c = &s->components[i];
-        for (int32_t j = 0; j < c->n_held; j++)
-            c->in_values[c->held_position[j]] = current[c->held_slot[j]] * c->held_scale[j];
+        take_held(c, current);
         for (int32_t j = 0; j < c->n_direct; j++)
             c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
-        if (c->n_in > 0) {
-            for (int32_t p = 0; p < c->n_sets; p++) {
-                const fmi3Status status = ml_transfer_set(c, &c->sets[p]);
-                if (status > fmi3Warning)
-                    return fail_transfer(r, i, ML_CALL_SET, p, (int)status);
-            }
-        }
+        if (set_inputs(r, i))
+            return 1;
         if (c->n_out > 0) {
             for (int32_t p = 0; p < c->n_gets; p++) {
                 const fmi3Status status = ml_transfer_get(c, &c->gets[p]);
@@ -158,15 +170,9 @@ static int exchange(mc_run_state *r)
         ml_component *c = &s->components[i];
         if (c->n_held == 0)
             continue;
-        for (int32_t j = 0; j < c->n_held; j++)
-            c->in_values[c->held_position[j]] = current[c->held_slot[j]] * c->held_scale[j];
-        if (c->n_in > 0) {
-            for (int32_t p = 0; p < c->n_sets; p++) {
-                const fmi3Status status = ml_transfer_set(c, &c->sets[p]);
-                if (status > fmi3Warning)
-                    return fail_transfer(r, i, ML_CALL_SET, p, (int)status);
-            }
-        }
+        take_held(c, current);
+        if (set_inputs(r, i))
+            return 1;
     }
     return 0;
 }
@@ -464,17 +470,9 @@ ML_EXPORT int32_t mc_run(mc_system *m, int64_t k_begin, int64_t k_end, ml_outcom
             return failed(r, t);
         if (check_bounds(r))
             return failed(r, t);
-        const int64_t done = k + 1;
-        out->steps_done = done;
-        if (done % s->record_interval == 0) {
-            if (s->rows >= s->max_rows)
-                return out->code = ML_BAD_INPUT;
-            s->times[s->rows] = s->start_time + (double)done * h;
-            double *row = s->samples + s->rows * s->n_record;
-            for (int32_t j = 0; j < s->n_record; j++)
-                row[j] = s->current[s->record_slots[j]];
-            s->rows += 1;
-        }
+        out->steps_done = k + 1;
+        if (ml_record(s, k + 1))
+            return out->code = ML_BAD_INPUT;
     }
     return ML_DONE;
 }

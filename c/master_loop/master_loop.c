@@ -279,6 +279,20 @@ static void ml_release_stop_signals(void)
 
 static int32_t ml_run_steps(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcome *out);
 
+int ml_record(ml_system *s, int64_t done)
+{
+    if (done % s->record_interval != 0)
+        return 0;
+    if (s->rows >= s->max_rows)
+        return 1;
+    s->times[s->rows] = s->start_time + (double)done * s->step;
+    double *row = s->samples + s->rows * s->n_record;
+    for (int32_t j = 0; j < s->n_record; j++)
+        row[j] = s->current[s->record_slots[j]];
+    s->rows += 1;
+    return 0;
+}
+
 ML_EXPORT int32_t ml_run(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcome *out)
 {
     const bool caught = s != NULL && ml_catch_stop_signals(s->stop_flag);
@@ -319,17 +333,9 @@ static int32_t ml_run_steps(ml_system *s, int64_t k_begin, int64_t k_end, ml_out
             if (code != ML_DONE)
                 return code;
         }
-        const int64_t done = k + 1;
-        out->steps_done = done;
-        if (done % s->record_interval == 0) {
-            if (s->rows >= s->max_rows)
-                return out->code = ML_BAD_INPUT;
-            s->times[s->rows] = s->start_time + (double)done * h;
-            double *row = s->samples + s->rows * s->n_record;
-            for (int32_t j = 0; j < s->n_record; j++)
-                row[j] = s->current[s->record_slots[j]];
-            s->rows += 1;
-        }
+        out->steps_done = k + 1;
+        if (ml_record(s, k + 1))
+            return out->code = ML_BAD_INPUT;
         if (s->profile)
             s->profile[3 * s->n_components] += ml_ticks() - step_start;
     }

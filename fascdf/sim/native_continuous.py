@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-import os
 from collections.abc import Callable
 from typing import Any
 
 from fascdf.errors import SimulationError
-from fascdf.fmi.native import NativeEntry, function_address, python_binary_problem
+from fascdf.fmi.native import NativeEntry, function_address
 from fascdf.fmi.status import FmiCallError
-from fascdf.fmi.trace import ENVIRONMENT_VARIABLE as TRACE_VARIABLE
 from fascdf.sim.loop_library import LoopLibraryUnavailable
 from fascdf.sim.plan import ComponentPlan, Recording
 from fascdf.sim.system import System
@@ -97,15 +95,11 @@ def solver_problem(system: System) -> str | None:
 
 def native_problem(system: System) -> str | None:
     """Why the compiled continuous loop cannot run this system (None: it can). Builds the library."""
-    problem = solver_problem(system)
+    from fascdf.sim.native_loop import native_problem as loop_problem
+
+    problem = solver_problem(system) or loop_problem(system)   # the step loop's: trace, binaries, library
     if problem:
         return problem
-    if os.environ.get(TRACE_VARIABLE, "").strip():
-        return f"{TRACE_VARIABLE} is set: traced FMI calls go through Python"
-    for interface in system.interfaces.values():
-        problem = python_binary_problem(interface.path, interface.model_identifier)
-        if problem:
-            return problem
     try:
         _library()
     except (LoopLibraryUnavailable, OSError) as error:
