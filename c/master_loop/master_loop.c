@@ -15,6 +15,7 @@
 #define _POSIX_C_SOURCE 200809L
 
 #include "master_loop.h"
+#include "transfers.h"
 
 #include <errno.h>
 #include <math.h>
@@ -86,7 +87,7 @@ static void wait_for_slot(ml_system *s, int64_t k)
         s->lateness[k] = lateness;
 }
 
-static fmi3Status transfer_set(const ml_component *c, const ml_transfer *t)
+fmi3Status ml_transfer_set(const ml_component *c, const ml_transfer *t)
 {
     if (t->n_positions > 0) {
         if (t->fmi_type == ML_FLOAT32) {
@@ -109,7 +110,7 @@ static fmi3Status transfer_set(const ml_component *c, const ml_transfer *t)
         (fmi3Instance)c->instance, t->vrs, t->nvr, (const fmi3Float64 *)t->raw, t->n_raw);
 }
 
-static fmi3Status transfer_get(const ml_component *c, const ml_transfer *t)
+fmi3Status ml_transfer_get(const ml_component *c, const ml_transfer *t)
 {
     fmi3Status status;
     if (c->fmi_version == 2)
@@ -162,7 +163,7 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
         c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
     if (c->n_in > 0) {
         for (int32_t p = 0; p < c->n_sets; p++) {
-            const fmi3Status status = transfer_set(c, &c->sets[p]);
+            const fmi3Status status = ml_transfer_set(c, &c->sets[p]);
             if (status > fmi3Warning)
                 return fail_status(out, i, ML_CALL_SET, p, (int)status);
         }
@@ -194,7 +195,7 @@ static int32_t step_component(ml_system *s, int32_t i, double t, ml_outcome *out
     }
     if (c->n_out > 0) {
         for (int32_t p = 0; p < c->n_gets; p++) {
-            status = transfer_get(c, &c->gets[p]);
+            status = ml_transfer_get(c, &c->gets[p]);
             if (status > fmi3Warning)
                 return fail_status(out, i, ML_CALL_GET, p, (int)status);
         }
@@ -278,6 +279,20 @@ static void ml_release_stop_signals(void)
 
 static int32_t ml_run_steps(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcome *out);
 
+int ml_record(ml_system *s, int64_t done)
+{
+    if (done % s->record_interval != 0)
+        return 0;
+    if (s->rows >= s->max_rows)
+        return 1;
+    s->times[s->rows] = s->start_time + (double)done * s->step;
+    double *row = s->samples + s->rows * s->n_record;
+    for (int32_t j = 0; j < s->n_record; j++)
+        row[j] = s->current[s->record_slots[j]];
+    s->rows += 1;
+    return 0;
+}
+
 ML_EXPORT int32_t ml_run(ml_system *s, int64_t k_begin, int64_t k_end, ml_outcome *out)
 {
     const bool caught = s != NULL && ml_catch_stop_signals(s->stop_flag);
@@ -318,17 +333,9 @@ static int32_t ml_run_steps(ml_system *s, int64_t k_begin, int64_t k_end, ml_out
             if (code != ML_DONE)
                 return code;
         }
-        const int64_t done = k + 1;
-        out->steps_done = done;
-        if (done % s->record_interval == 0) {
-            if (s->rows >= s->max_rows)
-                return out->code = ML_BAD_INPUT;
-            s->times[s->rows] = s->start_time + (double)done * h;
-            double *row = s->samples + s->rows * s->n_record;
-            for (int32_t j = 0; j < s->n_record; j++)
-                row[j] = s->current[s->record_slots[j]];
-            s->rows += 1;
-        }
+        out->steps_done = k + 1;
+        if (ml_record(s, k + 1))
+            return out->code = ML_BAD_INPUT;
         if (s->profile)
             s->profile[3 * s->n_components] += ml_ticks() - step_start;
     }
