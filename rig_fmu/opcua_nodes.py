@@ -7,12 +7,13 @@ is a NodeId string ("ns=2;s=Rig.y", "nsu=urn:x;s=Rig.y", "i=2258") or a browse p
 the Objects folder ("Rig/y": names in the map's namespace unless written "3:Name").
 
 Also the layout of the Double arrays the emulator's methods and its `state` variable carry
-(STATE_FIELDS). Pure Python (tomllib), no asyncua: bundled in the RigInterface FMU.
+(STATE_FIELDS). Pure Python (tomllib), no asyncua: bundled in the RigInterface FMU. tomllib
+is imported only to read a map: the FMU runs in CPython 3.10 too (no tomllib there), where the
+UDP link works and an OPC UA node map is a NodeMapError saying to use 3.11 or later.
 """
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,6 +87,11 @@ def _refs(table: object, allowed: tuple[str, ...], where: str) -> dict[str, Node
 
 def parse_node_map(text: str, source: str) -> NodeMap:
     """A node map from TOML text; NodeMapError names the file (source) and the entry."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # CPython 3.10
+        raise NodeMapError(f"node map {source}: reading it needs Python 3.11 or later (tomllib); run the FMU "
+                           "in one (FASCDF_PYTHON names it in a native tool)") from None
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:

@@ -262,12 +262,11 @@ def sanitized_runtime(version: int, folder: Path) -> Path:
     from fascdf.tools.build import runtime
 
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "recorded_config.c").write_text(runtime.recorded_config_source(), encoding="utf-8")
     library = folder / f"runtime{version}.so"
     done = subprocess.run(["cc", *SANITIZE, "-fPIC", "-shared", "-std=c99", f"-I{runtime.RUNTIME_SOURCE_DIR}",
                            f"-I{runtime.HEADERS[version]}", f"-I{runtime.SHARED_HEADER_DIR}",
                            *(str(runtime.RUNTIME_SOURCE_DIR / n) for n in runtime.SOURCES[version]),
-                           *(str(p) for p in runtime.SHARED_SOURCES), str(folder / "recorded_config.c"),
+                           *(str(p) for p in runtime.SHARED_SOURCES),
                            "-o", str(library), "-ldl", "-lpthread"], capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode == 0, done.stderr
     return library

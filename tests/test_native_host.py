@@ -1,8 +1,8 @@
 """Our Python FMUs in a native (non-Python) importer, with fascdf's runtime (c/pythonfmu_runtime).
 
 tests/native/fmi2_host.c stands for a vendor tool: C only, each FMU binary loaded with
-dlopen(RTLD_NOW | RTLD_LOCAL), nothing preloaded; the environment's site-packages are named
-by FASCDF_PYTHON_SITE_PACKAGES (or PYTHONPATH, or the path recorded at build time). The
+dlopen(RTLD_NOW | RTLD_LOCAL), nothing preloaded; FASCDF_PYTHON names the Python to run them
+in (tests/test_relocatable.py tries the rest of the order, other Pythons and the errors). The
 baseline at the end is the same host with pythonfmu's stock binary
 (`fascdf build --runtime pythonfmu`), which needs LD_PRELOAD of libpython and aborts.
 
@@ -82,7 +82,7 @@ def host_env(preload: bool = False, **variables: str) -> dict[str, str]:
     """This process's environment without anything that would help the FMU find Python."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
-    env["FASCDF_PYTHON_SITE_PACKAGES"] = SITE_PACKAGES
+    env["FASCDF_PYTHON"] = sys.executable
     env["MALLOC_PERTURB_"] = "165"
     if preload:
         env["LD_PRELOAD"] = str(LIBPYTHON)
@@ -217,32 +217,33 @@ def test_slave_sees_one_blas_thread_its_resources_first_and_the_environment(host
     y, blas_threads, resources_first, in_venv = outputs_of(result)[(0, 0, 0)][-1]
     assert y == pytest.approx(0.1 + 0.5 * math.sin(3 * 2 * STEP), abs=1e-15)
     assert (blas_threads, resources_first) == (1.0, 1.0)
-    assert in_venv == float(sys.prefix != sys.base_prefix)  # the building environment, venv or not
+    assert in_venv == float(sys.prefix != sys.base_prefix)  # the environment FASCDF_PYTHON names, venv or not
     chosen = outputs_of(run_host(host, probe.group(outputs=["blas_threads"]), host_env(OPENBLAS_NUM_THREADS="2"),
                                  steps=1))[(0, 0, 0)]
     assert chosen == [[2.0]]  # a value the user set is kept
 
 
-@pytest.mark.parametrize("how", ["recorded site-packages", "PYTHONPATH"])
-def test_environment_from_the_recorded_path_or_pythonpath(host: Path, unpacked: dict[str, Unpacked],
-                                                          how: str) -> None:
-    env = host_env()
-    del env["FASCDF_PYTHON_SITE_PACKAGES"]
-    if how == "PYTHONPATH":
-        env.update(FASCDF_PYTHON_SITE_PACKAGES="", PYTHONPATH=SITE_PACKAGES)
+@pytest.mark.parametrize("how", ["FASCDF_PYTHON_SITE_PACKAGES", "PYTHONPATH"])
+def test_packages_from_extra_folders_for_a_python_that_lacks_them(host: Path, unpacked: dict[str, Unpacked],
+                                                                  how: str) -> None:
+    """The base interpreter of this environment (no numpy of its own) with this environment's
+    site-packages added by either variable."""
+    base = Path(sys.base_prefix) / "bin" / f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    env = host_env(FASCDF_PYTHON=str(base), **{how: SITE_PACKAGES})
     assert_clean_run(run_host(host, unpacked["CdfObserver"].group(), env, steps=10), ["0 0 0"])
 
 
-def test_missing_package_libpython_or_wrong_guid_is_a_clear_instantiation_error(host: Path, probe: Unpacked,
-                                                                      unpacked: dict[str, Unpacked]) -> None:
+def test_missing_package_no_python_or_wrong_guid_is_a_clear_instantiation_error(host: Path, probe: Unpacked,
+                                                                                unpacked: dict[str, Unpacked]) -> None:
     missing = run_host(host, probe.group(), host_env(PROBE_IMPORT="fascdf_not_installed"), steps=1)
     assert missing.returncode == 1 and "fmi2Instantiate failed" in missing.stderr
     assert "ModuleNotFoundError: No module named 'fascdf_not_installed'" in missing.stderr
-    assert "FASCDF_PYTHON_SITE_PACKAGES or PYTHONPATH" in missing.stderr
-    no_python = run_host(host, unpacked["CdfObserver"].group(), host_env(FASCDF_LIBPYTHON="/nonexistent/libpython.so"),
+    assert (f"[the FMU runs in {sys.executable} (found as FASCDF_PYTHON): install fascdf_not_installed there "
+            f"({sys.executable} -m pip install fascdf_not_installed)") in missing.stderr
+    no_python = run_host(host, unpacked["CdfObserver"].group(), host_env(FASCDF_PYTHON="/nonexistent/python3"),
                          steps=1)
     assert no_python.returncode == 1 and "fmi2Instantiate failed" in no_python.stderr
-    assert "cannot load libpython" in no_python.stderr and "set FASCDF_LIBPYTHON" in no_python.stderr
+    assert "FASCDF_PYTHON=/nonexistent/python3 cannot be run (No such file or directory)" in no_python.stderr
     wrong = unpacked["CdfObserver"].group()
     wrong[2] = "{00000000-0000-0000-0000-000000000000}"
     mismatch = run_host(host, wrong, host_env(), steps=1)

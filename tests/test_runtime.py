@@ -282,14 +282,3 @@ def test_fmu_states_are_refused_with_an_error_not_saved_half(fmu_paths: dict[str
                        for m in instance.messages), instance.messages
         finally:
             instance.free()
-
-
-def test_python_and_python3_of_one_environment_record_the_same_interpreter(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The recorded interpreter is part of the FMU's bytes: `python -m fascdf build` and
-    `python3 -m fascdf build` must build the same FMUs."""
-    names = [Path(sys.prefix) / "bin" / n for n in ("python", "python3") if (Path(sys.prefix) / "bin" / n).exists()]
-    recorded = set()
-    for name in names:
-        monkeypatch.setattr(sys, "executable", str(name))
-        recorded.add(runtime_build.recorded_executable())
-    assert len(recorded) == 1 and os.path.realpath(recorded.pop()) == os.path.realpath(names[0])

@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import site
 import subprocess
+import sys
 import sysconfig
 import zipfile
 from dataclasses import dataclass
@@ -69,7 +69,7 @@ def unpack3(fmu: Path, folder: Path) -> Unpacked3:
 def host_env(preload: bool = False) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
-    env["FASCDF_PYTHON_SITE_PACKAGES"] = ":".join(site.getsitepackages())
+    env["FASCDF_PYTHON"] = sys.executable
     env["MALLOC_PERTURB_"] = "165"  # freed memory overwritten: a use after free fails every time
     if preload:
         env["LD_PRELOAD"] = str(LIBPYTHON)

@@ -13,7 +13,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "recorded_config.h"
+#include "python_discovery.h"
 
 PythonApi py;
 
@@ -74,7 +74,7 @@ static int is_directory(const char *path) {
  * aborts the process instead of returning an error). */
 static int find_prefix(const char *library, const char *version, char *prefix, size_t prefix_size) {
     char folder[4096];
-    snprintf(folder, sizeof folder, "%s", library);
+    snprintf(folder, sizeof folder, "%.4000s", library);
     for (int level = 0; level < 4; level++) {
         char *slash = strrchr(folder, '/');
         if (!slash) return -1;
@@ -103,12 +103,10 @@ static void major_minor(char *version, size_t version_size) {
     version[n] = '\0';
 }
 
-/* With the GIL held: site.addsitedir() for each folder of FASCDF_PYTHON_SITE_PACKAGES (or
- * the recorded ones), so .pth files are honoured as in the environment itself. */
-static int add_site_packages(char *reason, size_t reason_size) {
-    const char *configured = getenv("FASCDF_PYTHON_SITE_PACKAGES");
-    const char *list = configured ? configured : fascdf_recorded_site_packages;
-    if (!list[0]) return 0;
+/* With the GIL held: site.addsitedir() for each folder of a ':'-separated list not yet on
+ * sys.path, so .pth files are honoured as in the environment itself. */
+static int add_site_folders(const char *list, char *reason, size_t reason_size) {
+    if (!list || !list[0]) return 0;
     PyObject *site = py.PyImport_ImportModule("site");
     PyObject *add = site ? py.PyObject_GetAttrString(site, "addsitedir") : NULL;
     python_release(site);
@@ -120,11 +118,19 @@ static int add_site_packages(char *reason, size_t reason_size) {
     int status = copy ? 0 : -1;
     for (char *cursor = copy, *folder; status == 0 && (folder = strsep(&cursor, ":")) != NULL;) {
         if (!folder[0]) continue;
-        PyObject *args = py.PyTuple_New(1);
-        py.PyTuple_SetItem(args, 0, py.PyUnicode_DecodeFSDefault(folder));
-        PyObject *done = py.PyObject_CallObject(add, args);
-        python_release(args);
-        if (!done) {
+        PyObject *path = py.PySys_GetObject("path"); /* borrowed */
+        PyObject *name = py.PyUnicode_DecodeFSDefault(folder);
+        int present = path && name ? py.PySequence_Contains(path, name) : -1;
+        PyObject *done = NULL;
+        if (present == 0) {
+            PyObject *args = py.PyTuple_New(1);
+            py.Py_IncRef(name);
+            py.PyTuple_SetItem(args, 0, name);
+            done = py.PyObject_CallObject(add, args);
+            python_release(args);
+        }
+        python_release(name);
+        if (present != 1 && !done) {
             char text[400];
             python_exception_text(text, sizeof text);
             snprintf(reason, reason_size, "site.addsitedir(%s) failed: %s", folder, text);
@@ -137,11 +143,6 @@ static int add_site_packages(char *reason, size_t reason_size) {
     return status;
 }
 
-static int is_file(const char *path) {
-    struct stat info;
-    return stat(path, &info) == 0 && S_ISREG(info.st_mode);
-}
-
 /* Python keeps the pointers given to Py_SetProgramName / Py_SetPythonHome: the decoded
  * strings are allocated once and never freed. */
 static void set_location(void (*setter)(const wchar_t *), const char *value) {
@@ -149,27 +150,40 @@ static void set_location(void (*setter)(const wchar_t *), const char *value) {
     if (decoded) setter(decoded);
 }
 
-static int start_interpreter(const char *library, int recorded_library, char *reason, size_t reason_size) {
+/* Where the running interpreter came from, kept on sys (every copy of the runtime in the
+ * process reads it, each FMU's binary being its own copy): a name only this runtime sets. */
+#define FOUND_BY_ATTRIBUTE "_fascdf_python_found_by"
+
+/* Start the interpreter of `library`: the found Python's (found != NULL) as if its own
+ * `python` had been started (a venv's pyvenv.cfg, its site-packages, sys.executable), or a
+ * libpython already in the process that nobody started (the prefix from its location). */
+static int start_interpreter(const char *library, const FoundPython *found, char *reason, size_t reason_size) {
     if (!getenv("PYTHONHOME")) {
-        char version[16], prefix[4096];
+        char version[16], prefix[4096] = "", encodings[4200];
         major_minor(version, sizeof version);
-        if (find_prefix(library, version, prefix, sizeof prefix) != 0) {
+        snprintf(encodings, sizeof encodings, "%s/encodings", found ? found->stdlib : "");
+        if (found ? !is_directory(encodings) : find_prefix(library, version, prefix, sizeof prefix) != 0) {
+            /* Py_InitializeEx would abort the host instead of returning an error */
             snprintf(reason, reason_size,
-                     "cannot find the standard library of %s (no lib/python%s/encodings in its parent "
-                     "folders); set PYTHONHOME to that Python's prefix", library, version);
+                     "cannot find the standard library of %s (no %s); set PYTHONHOME to that Python's prefix",
+                     library, found ? encodings : "lib/python3.X/encodings in its parent folders");
             return -1;
         }
-        if (recorded_library && is_file(fascdf_recorded_python_executable) && py.Py_SetProgramName) {
-            /* the building environment, as if its python had been started (a venv's pyvenv.cfg
-             * and site-packages included) */
-            set_location(py.Py_SetProgramName, fascdf_recorded_python_executable);
+        if (found && py.Py_SetProgramName) {
+            set_location(py.Py_SetProgramName, found->executable);
         } else {
-            set_location(py.Py_SetPythonHome, prefix);
+            set_location(py.Py_SetPythonHome, found ? found->prefix : prefix);
         }
     }
     py.Py_InitializeEx(0); /* 0: no signal handlers in the host */
     started_here = 1;
-    int status = add_site_packages(reason, reason_size);
+    /* nothing written beside the FMU's modules (their folder may be read-only, or shared) */
+    py.PySys_SetObject("dont_write_bytecode", py.true_);
+    PyObject *how = py.PyUnicode_FromString(found ? found->how : "a libpython already loaded");
+    py.PySys_SetObject(FOUND_BY_ATTRIBUTE, how);
+    python_release(how);
+    int status = add_site_folders(found ? found->site_packages : "", reason, reason_size);
+    if (status == 0) status = add_site_folders(getenv("FASCDF_PYTHON_SITE_PACKAGES"), reason, reason_size);
     py.PyEval_SaveThread(); /* the GIL is taken per call from now on, from any thread */
     return status;
 }
@@ -186,21 +200,22 @@ int python_attach(char *reason, size_t reason_size) {
      * loaded earlier by this runtime) is joined; loading a second libpython would start a
      * second, independent interpreter. */
     void *handle = RTLD_DEFAULT;
-    char library[4096];
-    int recorded_library = 0;
+    char host_library[4096];
+    const char *library = host_library;
+    static FoundPython found_python; /* under the lock */
+    const FoundPython *found = NULL;
     Dl_info where;
     void *probe = dlsym(RTLD_DEFAULT, "Py_IsInitialized");
     if (probe && dladdr(probe, &where) && where.dli_fname) {
-        snprintf(library, sizeof library, "%s", where.dli_fname);
+        snprintf(host_library, sizeof host_library, "%s", where.dli_fname);
     } else {
-        const char *configured = getenv("FASCDF_LIBPYTHON");
-        recorded_library = !(configured && configured[0]);
-        snprintf(library, sizeof library, "%s", recorded_library ? fascdf_recorded_libpython : configured);
+        if (python_discover(&found_python, reason, reason_size) != 0) goto done;
+        found = &found_python;
+        library = found->libpython;
         handle = dlopen(library, RTLD_NOW | RTLD_GLOBAL); /* global: numpy's extensions need its symbols */
         if (!handle) {
-            snprintf(reason, reason_size,
-                     "cannot load libpython (%s); set FASCDF_LIBPYTHON to the libpython3.X.so of a Python "
-                     "that has the packages the FMU needs", dlerror());
+            snprintf(reason, reason_size, "cannot load the libpython of %s (%s): %s; set FASCDF_PYTHON to "
+                     "another Python", found->program, found->how, dlerror());
             goto done;
         }
     }
@@ -208,12 +223,45 @@ int python_attach(char *reason, size_t reason_size) {
     if (py.Py_IsInitialized()) {
         status = 0;
     } else {
-        status = start_interpreter(library, recorded_library, reason, reason_size);
+        status = start_interpreter(library, found, reason, reason_size);
     }
 done:
     if (status == 0) attached = 1;
     pthread_mutex_unlock(&attach_lock);
     return status;
+}
+
+void python_missing_module_hint(const char *text, char *hint, size_t hint_size) {
+    /* the package: the top-level name in "No module named 'scipy.linalg'" */
+    char package[128] = "the missing package";
+    const char *quote = strchr(text, '\'');
+    size_t n = quote ? strcspn(quote + 1, "'.") : 0;
+    if (n && n < sizeof package) snprintf(package, sizeof package, "%.*s", (int)n, quote + 1);
+    const char *python = python_utf8(py.PySys_GetObject("executable")); /* borrowed */
+    if (!python[0]) python = "python3";
+    PyObject *found_by = py.PySys_GetObject(FOUND_BY_ATTRIBUTE); /* borrowed; NULL without an exception */
+    if (found_by) {
+        snprintf(hint, hint_size, " [the FMU runs in %s (found as %s): install %s there (%s -m pip install %s) "
+                 "or set FASCDF_PYTHON to a Python that has it]", python, python_utf8(found_by), package, python,
+                 package);
+    } else {
+        snprintf(hint, hint_size, " [the FMU runs in this host's own Python, %s: install %s there (%s -m pip "
+                 "install %s); FASCDF_PYTHON has no effect in a Python host]", python, package, python, package);
+    }
+}
+
+PyObject *python_bytecode_off(void) {
+    PyObject *previous = py.PySys_GetObject("dont_write_bytecode"); /* borrowed */
+    if (!previous) return NULL;
+    py.Py_IncRef(previous);
+    py.PySys_SetObject("dont_write_bytecode", py.true_);
+    return previous;
+}
+
+void python_bytecode_restore(PyObject *previous) {
+    if (!previous) return;
+    py.PySys_SetObject("dont_write_bytecode", previous);
+    python_release(previous);
 }
 
 const char *python_utf8(PyObject *object) {

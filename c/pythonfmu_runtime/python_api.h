@@ -33,6 +33,7 @@ typedef int PyGILStateToken; /* PyGILState_STATE is an int-sized enum */
     X(PyObject *, PyImport_ImportModule, (const char *))                                  \
     X(PyObject *, PyModule_GetDict, (PyObject *))                                         \
     X(PyObject *, PySys_GetObject, (const char *))                                        \
+    X(int, PySys_SetObject, (const char *, PyObject *))                                   \
     X(PyObject *, PyObject_GetAttrString, (PyObject *, const char *))                     \
     X(int, PyObject_HasAttrString, (PyObject *, const char *))                            \
     X(PyObject *, PyObject_Call, (PyObject *, PyObject *, PyObject *))                    \
@@ -105,6 +106,17 @@ int python_started_here(void);
 /* The Python text of the pending exception, as "Type: message (file:line in function)",
  * written into `text`; the exception is cleared. The GIL must be held. */
 void python_exception_text(char *text, size_t text_size);
+
+/* The fix for a ModuleNotFoundError (`text`: its "Type: message"), as " [...]" for the log
+ * line: which Python the FMU runs in (the host's own, or the one the runtime found, and
+ * how) and what to install there or set. The GIL must be held. */
+void python_missing_module_hint(const char *text, char *hint, size_t hint_size);
+
+/* sys.dont_write_bytecode = True while a slave's modules are imported in a Python host (the
+ * interpreter the runtime starts keeps it True): no __pycache__ in the FMU's resources.
+ * Returns the previous value for python_bytecode_restore. The GIL must be held. */
+PyObject *python_bytecode_off(void);
+void python_bytecode_restore(PyObject *previous);
 
 /* UTF-8 of a str object (borrowed pointer into the object, "" if it is not a str). */
 const char *python_utf8(PyObject *object);

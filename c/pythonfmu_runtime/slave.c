@@ -30,8 +30,8 @@ void slave_report_exception(Slave *slave, const char *function) {
     char text[TEXT_SIZE];
     python_exception_text(text, sizeof text);
     slave_drain_logs(slave);
-    const char *hint = strncmp(text, "ModuleNotFoundError", 19) == 0
-        ? " [is the environment that has this package on FASCDF_PYTHON_SITE_PACKAGES or PYTHONPATH?]" : "";
+    char hint[1024] = "";
+    if (strncmp(text, "ModuleNotFoundError", 19) == 0) python_missing_module_hint(text, hint, sizeof hint);
     slave_log(slave, SLAVE_ERROR, "%s: %s%s", function, text, hint);
 }
 
@@ -235,7 +235,7 @@ int slave_create(Slave *slave, const char *function, const char *resources, cons
     int status = -1;
     PyObject *path = py.PySys_GetObject("path"); /* borrowed */
     PyObject *folder = py.PyUnicode_DecodeFSDefault(resources);
-    PyObject *module = NULL, *base_owner = NULL, *base = NULL;
+    PyObject *module = NULL, *base_owner = NULL, *base = NULL, *bytecode = NULL;
     if (!path || !folder) goto python_error;
     /* first on sys.path, even if an earlier instance (or anything else) put it further back */
     int present;
@@ -244,6 +244,7 @@ int slave_create(Slave *slave, const char *function, const char *resources, cons
         if (where < 0 || py.PySequence_DelItem(path, where) != 0) goto python_error;
     }
     if (present < 0 || py.PyList_Insert(path, 0, folder) != 0) goto python_error;
+    bytecode = python_bytecode_off(); /* the FMU's modules are compiled in memory only */
     module = py.PyImport_ImportModule(module_name);
     if (!module) goto python_error;
     base_owner = py.PyImport_ImportModule(base_module);
@@ -269,6 +270,7 @@ int slave_create(Slave *slave, const char *function, const char *resources, cons
 python_error:
     slave_report_exception(slave, function);
 done:
+    python_bytecode_restore(bytecode);
     python_release(folder);
     python_release(module);
     python_release(base_owner);

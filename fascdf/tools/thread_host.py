@@ -7,8 +7,8 @@ stepped from other threads as its mode says (see the C file's header)."""
 from __future__ import annotations
 
 import os
-import site
 import subprocess
+import sys
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,11 +69,12 @@ def instance_words(fmu: Path, folder: Path) -> list[str]:
 
 
 def host_env(**variables: str) -> dict[str, str]:
-    """This process's environment without anything that would help the FMU find Python but the
-    site-packages (as a vendor tool's environment would be)."""
+    """This process's environment without anything that would help the FMU find Python but
+    FASCDF_PYTHON naming this Python (as a vendor tool's environment would be, set up as
+    c/pythonfmu_runtime/README.md says)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME") and not k.startswith("FASCDF_")}
-    env["FASCDF_PYTHON_SITE_PACKAGES"] = ":".join(site.getsitepackages())
+    env["FASCDF_PYTHON"] = sys.executable
     env.update(variables)
     return env
 

@@ -47,7 +47,7 @@ def build_block(block: BlockSource, out_dir: Path, runtime: str = DEFAULT_RUNTIM
     from pythonfmu.builder import FmuBuilder
 
     if check_runtime(runtime) == "fascdf":
-        runtime_binary(2)  # no compiler, no libpython: fail before anything is built
+        runtime_binary(2)  # no compiler: fail before anything is built
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
     previous = os.environ.get("FASCDF_BUILD_DIGEST")

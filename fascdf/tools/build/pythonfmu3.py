@@ -127,7 +127,7 @@ def build_block3(block: Block3Source, out_dir: Path, runtime: str = DEFAULT_RUNT
     runtime "fascdf" puts fascdf's runtime (c/pythonfmu_runtime) in place of pythonfmu3's
     binary; "pythonfmu" keeps the stock one."""
     if check_runtime(runtime) == "fascdf":
-        runtime_binary(3)  # no compiler, no libpython: fail before anything is built
+        runtime_binary(3)  # no compiler: fail before anything is built
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{block.fmu_name}.fmu"
     with tempfile.TemporaryDirectory(prefix="fascdf_build3_") as staging_name:
