@@ -138,8 +138,33 @@ def test_no_build_machine_path_in_any_file_of_the_python_fmus(fmu_dir: Path, fmu
 
 
 # -- any CPython 3.10 to 3.13, in a Python host and in the native hosts --------------------------
+#: RigInterface's outputs compared between versions: the plant's, from the rig emulator (its
+#: link counters and timings differ from run to run).
+RIG_COMPARED = 4
+RIG = "RigInterface (FMI 2)"
+
+
+def rig_runs(python: str, rig: Path, port: int, host: Path, folder: Path) -> dict[str, list]:
+    """RigInterface against the rig emulator, in fmpy and in the native host, one after the other."""
+    md = read_model_description(str(rig))
+    vr = next(v.valueReference for v in md.modelVariables if v.name == "port")
+    group = unpack(rig, folder)
+    group[5:5] = ["integer", str(vr), str(port)]
+    native = run_native(host, [group], clean_env(FASCDF_PYTHON=python))
+    in_fmpy = run_fmpy(python, [Path(f"{rig}#port={port}")], clean_env())
+    return {"fmpy": next(iter(in_fmpy["outputs"].values())), "native": native_outputs(native, 1)[0]}
+
+
+def libpython_loaded(folder: Path) -> set[str]:
+    """The libpython files the runtime loaded with dlopen, from the dynamic linker's log
+    (LD_DEBUG=files, written into folder by LD_DEBUG_OUTPUT, one file per process)."""
+    return {word.split("/")[-1] for log in folder.glob("ld.*") for line in log.read_text().splitlines()
+            if "dynamically loaded by" in line for word in line.split()
+            if word.startswith("file=") and "/libpython3." in word}
+
+
 @pytest.fixture(scope="module")
-def version_runs(fmu_dir: Path, fmu3_dir: Path, hosts: dict[int, Path],
+def version_runs(fmu_dir: Path, fmu3_dir: Path, hosts: dict[int, Path], rig_port: int,
                  tmp_path_factory: pytest.TempPathFactory) -> Iterator:
     """version -> {'fmpy' / 'native': {FMU label: outputs per step}}, each version run once."""
     fmus = python_fmus(fmu_dir, fmu3_dir)
@@ -155,19 +180,28 @@ def version_runs(fmu_dir: Path, fmu3_dir: Path, hosts: dict[int, Path],
             labels = {fmi: [label for label in fmus if label.endswith(f"(FMI {fmi})")] for fmi in (2, 3)}
             groups = {fmi: [unpack(fmus[label], folder / f"{fmi}-{label.split()[0]}") for label in labels[fmi]]
                       for fmi in (2, 3)}
-            env = clean_env(FASCDF_PYTHON=python)
+            logs = {fmi: folder / f"ld{fmi}" for fmi in (2, 3)}  # which libpython the runtime loads
+            for log in logs.values():
+                log.mkdir()
             # one process per FMI version: a process that has imported an FMI 2 FMU's fascdf_common
             # (which leaves out the FMI 3 glue) cannot then import an FMI 3 FMU's
             with ThreadPoolExecutor(max_workers=2) as pool:
                 in_fmpy = {fmi: pool.submit(run_fmpy, python, [fmus[label] for label in labels[fmi]], clean_env())
                            for fmi in (2, 3)}
-                native = {fmi: pool.submit(run_native, hosts[fmi], groups[fmi], env) for fmi in (2, 3)}
+                native = {fmi: pool.submit(run_native, hosts[fmi], groups[fmi],
+                                           clean_env(FASCDF_PYTHON=python, LD_DEBUG="files",
+                                                     LD_DEBUG_OUTPUT=str(logs[fmi] / "ld")))
+                          for fmi in (2, 3)}
                 by_label, native_rows = {}, {}
                 for fmi in (2, 3):
                     answer = in_fmpy[fmi].result()
                     assert answer["python"].startswith(version + ".")
                     by_label.update(zip(labels[fmi], answer["outputs"].values()))
-                    native_rows.update(zip(labels[fmi], native_outputs(native[fmi].result(), len(labels[fmi]))))
+                    native_run = native[fmi].result()
+                    assert libpython_loaded(logs[fmi]) == {f"libpython{version}.so.1.0"}, version
+                    native_rows.update(zip(labels[fmi], native_outputs(native_run, len(labels[fmi]))))
+            rig = rig_runs(python, fmu_dir / "RigInterface.fmu", rig_port, hosts[2], folder / "rig")
+            by_label[RIG], native_rows[RIG] = rig["fmpy"], rig["native"]
             done[version] = {"fmpy": by_label, "native": native_rows}
         return done[version]
 
@@ -185,12 +219,18 @@ def difference(rows: list, reference: list) -> float:
 @pytest.mark.parametrize("version", VERSIONS)
 def test_every_python_fmu_runs_in_each_python_version_with_the_outputs_of_3_11(version: str, version_runs) -> None:
     """fmpy in that version's environment (the runtime joins it) and the native hosts with
-    FASCDF_PYTHON naming it (the runtime loads its libpython and starts it)."""
+    FASCDF_PYTHON naming it (the runtime loads its libpython, and no other, and starts it);
+    RigInterface against the rig emulator (UDP, lockstep) in both."""
     reference = version_runs(REFERENCE)["fmpy"]
     runs = version_runs(version)
+    assert set(reference) == {*python_fmus(Path(), Path()), RIG}
     for host in ("fmpy", "native"):
         for label, rows in runs[host].items():
-            worst = difference(rows, reference[label])
+            expected = reference[label]
+            if label == RIG:
+                rows, expected = [r[:RIG_COMPARED] for r in rows], [r[:RIG_COMPARED] for r in expected]
+            assert any(v != 0.0 for row in expected for v in row), label  # something to compare
+            worst = difference(rows, expected)
             print(f"CPython {version}, {host}, {label}: max |difference| / max |output| vs 3.11 fmpy = {worst:.3g}")
             assert worst <= AGREEMENT, (version, host, label, worst)
 
