@@ -382,6 +382,7 @@ def python_for_other_user(prefix: tuple[str, ...]) -> tuple[str, str]:
                 "packages, or run `python tests/python_versions.py` as root for /var/cache/fascdf-pythons)")
 
 
+@pytest.mark.slow
 def test_another_user_runs_the_fmus_from_read_only_folders_and_nothing_is_written(
         fmu_dir: Path, fmu3_dir: Path, hosts: dict[int, Path]) -> None:
     prefix = other_user()
