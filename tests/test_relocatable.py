@@ -437,3 +437,43 @@ def test_a_python_host_writes_no_bytecode_into_the_unpacked_fmu(fmu_dir: Path, f
     assert len(unpacked) == 2 and all((u / "resources" / "fascdf_common").is_dir() for u in unpacked)
     written = [p for u in unpacked for p in u.rglob("*") if p.name == "__pycache__" or p.suffix == ".pyc"]
     assert not written, written
+
+
+MIXED_VERSIONS = """
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+slaves = []
+for path in sys.argv[1:]:
+    folder = extract(path)
+    md = read_model_description(folder)
+    kind = FMU3Slave if md.fmiVersion.startswith("3") else FMU2Slave
+    slave = kind(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                 instanceName=f"s{len(slaves)}")
+    slave.instantiate()
+    if kind is FMU2Slave:
+        slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    slaves.append(slave)
+for slave in slaves:
+    slave.doStep(0.0, 1e-3)
+print("stepped", len(slaves))
+"""
+
+
+@pytest.mark.parametrize("first", [2, 3])
+def test_fmi2_and_fmi3_python_fmus_live_in_one_process_in_either_order(fmu_dir: Path, fmu3_dir: Path,
+                                                                        first: int, tmp_path: Path) -> None:
+    """Every Python FMU of a process imports the one fascdf_common the first one brought (they
+    share sys.modules), so each FMU bundles all of it: an FMI 2 FMU once left out the FMI 3 glue,
+    and an FMI 3 FMU instantiated after it failed with No module named 'fascdf_common.fmi3_slave'
+    (in a Python without fascdf: the project's own venv would find the repository's copy)."""
+    reason = missing_reason(REFERENCE)
+    if reason:
+        pytest.skip(reason)
+    fmus = [fmu_dir / "Manipulator.fmu", fmu3_dir / "CdfObserver.fmu"]
+    done = subprocess.run([str(python_of(REFERENCE)), "-c", MIXED_VERSIONS, *map(str, fmus[::1 if first == 2 else -1])],
+                          capture_output=True, text=True, env=clean_env(), cwd=tmp_path, timeout=TIMEOUT, check=False)
+    assert done.returncode == 0 and "stepped 2" in done.stdout, (done.stdout + done.stderr)[-3000:]

@@ -19,21 +19,12 @@ from fascdf.tools.build.blocks import BLOCKS, COMMON_PACKAGE, PROJECT_ROOT, Bloc
 from fascdf.tools.build.runtime import DEFAULT_RUNTIME, check_runtime, put_runtime, runtime_binary
 
 
-def is_fmi3_only(name: str) -> bool:
-    """The FMI 3 slave scripts and glue: bundled in FMI 3 FMUs only."""
-    return name.endswith("fmi3_slave.py")
-
-
-def is_left_out_of_fmi2(entry: str) -> bool:
-    return is_fmi3_only(entry) or is_left_out(entry)
-
-
-def source_digest(block: BlockSource, fmi3: bool = False) -> str:
+def source_digest(block: BlockSource) -> str:
     """SHA-256 over every bundled source and data file (.py, .toml: rig_fmu's node map), in a fixed order."""
     digest = hashlib.sha256()
     for folder in (block.package_dir, COMMON_PACKAGE):
         for path in sorted(p for p in folder.rglob("*") if p.suffix in (".py", ".toml") and p.is_file()):
-            if not is_bundled(path) or not fmi3 and is_fmi3_only(path.name):
+            if not is_bundled(path):
                 continue
             digest.update(path.relative_to(PROJECT_ROOT).as_posix().encode())
             digest.update(path.read_bytes())
@@ -62,7 +53,7 @@ def build_block(block: BlockSource, out_dir: Path, runtime: str = DEFAULT_RUNTIM
                 canHandleVariableCommunicationStepSize="true",
                 canBeInstantiatedOnlyOncePerProcess="false",
             )
-            entries = put_runtime(archive_entries(Path(built), exclude=is_left_out_of_fmi2), 2, runtime)
+            entries = put_runtime(archive_entries(Path(built), exclude=is_left_out), 2, runtime)
             atomic_write(target, zip_bytes(entries))
     finally:
         if previous is None:

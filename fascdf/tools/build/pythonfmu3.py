@@ -105,7 +105,7 @@ def _versions() -> str:
 def source_digest3(block: Block3Source) -> str:
     """SHA-256 over the bundled sources (fascdf.build.source_digest) and the generator versions."""
     digest = hashlib.sha256()
-    digest.update(source_digest(block.fmi2, fmi3=True).encode())
+    digest.update(source_digest(block.fmi2).encode())
     digest.update(block.script_text().encode())
     digest.update(_versions().encode())
     return digest.hexdigest()
