@@ -225,10 +225,12 @@ def test_binary_has_no_python_and_exports_the_api(compiled_dirs: dict[int, Path]
 
 
 def test_builds_are_byte_reproducible(compiled_dirs: dict[int, Path], tmp_path: Path) -> None:
-    for version in VERSIONS:
-        again = compiled.build_all_compiled(tmp_path / f"again{version}", version)
-        for path in again:
-            assert path.read_bytes() == (compiled_dirs[version] / path.name).read_bytes(), path.name
+    """FMI 2 here; FMI 3's rebuild is test_command_line_builds_fmi3's (the command line builds
+    with build_all_compiled too, byte-compared with the session's build): one rebuild of the
+    FMI 3 blocks (their three platforms) instead of two."""
+    again = compiled.build_all_compiled(tmp_path / "again2", 2)
+    for path in again:
+        assert path.read_bytes() == (compiled_dirs[2] / path.name).read_bytes(), path.name
     before = {p.name: p.read_bytes() for p in (tmp_path / "again2").iterdir()}
     compiled.build_compiled(compiled.COMPILED_BLOCKS[0], tmp_path / "again2", 2)  # overwrite in place
     assert {p.name: p.read_bytes() for p in (tmp_path / "again2").iterdir()} == before  # no temp left
@@ -302,6 +304,7 @@ def test_compile_error_reports_compiler_stderr(compiled_dirs: dict[int, Path], t
 
 
 def test_command_line_builds_fmi3(tmp_path: Path, compiled_dirs: dict[int, Path]) -> None:
+    """Also FMI 3's check of test_builds_are_byte_reproducible: the same bytes rebuilt."""
     assert compiled.main(["--out", str(tmp_path), "--fmi", "3"]) == 0
     for block in BLOCKS:
         assert (tmp_path / f"{block}C.fmu").read_bytes() == fmu_of(compiled_dirs, 3, block).read_bytes()
