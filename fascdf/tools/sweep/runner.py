@@ -48,7 +48,7 @@ LOCAL_CONFIG = {
 
 
 @contextlib.contextmanager
-def _connect(scheduler: str | None, workers: int | None, quiet: bool):
+def _connect(scheduler: str | None, workers: int | None):
     import logging
 
     import dask
@@ -79,7 +79,10 @@ def _connect(scheduler: str | None, workers: int | None, quiet: bool):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                scheduler_port=0, dashboard_address="127.0.0.1:0",  # the HTTP server: ephemeral
                                scheduler_kwargs={"dashboard": False},
-                               silence_logs=logging.CRITICAL if quiet else logging.ERROR)
+                               # CRITICAL, quiet or not: a run's failure is its row, and what the
+                               # worker processes log at ERROR is the shutdown (after Ctrl-C on a loaded
+                               # machine, a heartbeat to the scheduler that closed first, with a traceback)
+                               silence_logs=logging.CRITICAL)
     try:
         client = Client(cluster)
         try:
@@ -257,7 +260,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, workers: int | None = None, schedul
         with contextlib.ExitStack() as stack:
             client = cluster = None
             if pending:   # connect and check the workers before any file is written
-                client, cluster = stack.enter_context(_connect(scheduler, workers, quiet))
+                client, cluster = stack.enter_context(_connect(scheduler, workers))
                 info = client.scheduler_info(n_workers=-1)
                 worker_list = sorted(info["workers"])
                 versions = _worker_versions(client, scheduler)
