@@ -416,6 +416,34 @@ def sweep_throughput() -> str:
     return "\n".join(lines) + "\n"
 
 
+# -- the explorer (docs/explore.md) ------------------------------------------------------------
+EXPLORE_WAYS = {"no_monitor": "no `--monitor`", "monitor_no_page": "`--monitor`, no page open",
+                "monitor_page": "`--monitor`, the page open"}
+
+
+def explore_speed() -> str:
+    name, document = newest("explore_speed-*.json")
+    change, settings, machine = document["change_to_plot"], document["settings"], document["machine"]
+    runs = change["server_run_s"]
+    lines = [f"From [`{name}`](../{name}) ({document['date'][:10]}; {machine['cpus']} cores, shared, load average "
+             f"{machine['load_before'][0]:.1f} at the start):", "",
+             f"- change to plot, `{settings['scenario']}`, {len(change['samples_ms'])} changes of alpha: median "
+             f"{change['median_ms']:.0f} ms, at most {change['max_ms']:.0f} ms (the server's runs took "
+             f"{min(runs):.2f} to {max(runs):.2f} s of it, the debounce {change['debounce_ms']} ms);",
+             f"- on-time fraction of `fascdf run {settings['scenario']} --realtime 1 --stop-time "
+             f"{settings['stop_time_s']:g}`, {settings['repeats']} runs each, taking turns:", "",
+             "| run | on time (median) | against no `--monitor` | each run | page updates per second |",
+             "|---|---|---|---|---|"]
+    for way, label in EXPLORE_WAYS.items():
+        entry = document["on_time"][way]
+        each = ", ".join(f"{r['on_time_fraction']:.2%}" for r in entry["runs"])
+        rates = [r["page_updates_per_s"] for r in entry["runs"] if r["page_updates_per_s"] is not None]
+        rate = f"{min(rates):.1f} to {max(rates):.1f}" if rates else ""
+        ratio = document["on_time_ratio_to_no_monitor"][way]
+        lines.append(f"| {label} | {entry['median_on_time_fraction']:.2%} | {ratio:.4f} | {each} | {rate} |")
+    return "\n".join(lines) + "\n"
+
+
 # -- the blocks' variables (plant_fmu/, observer_fmu/, controller_fmu/ README.md) ----------------
 def variable_table(package: str) -> Callable[[], str]:
     """The variable table of a block's README, from its interface table."""
@@ -456,6 +484,7 @@ RENDERERS: dict[str, Callable[[], str]] = {
     "runtime-calls": runtime_calls,
     "runtime-threads": runtime_threads,
     "ecos-ssp": ecos_ssp,
+    "explore-speed": explore_speed,
 }
 
 

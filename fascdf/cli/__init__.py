@@ -1,5 +1,5 @@
-"""Command line: fascdf build | run | check | plot | compare | explain | scenarios | export-ssp | sweep | sweep-plot
-| rig-emulator.
+"""Command line: fascdf build | run | check | plot | compare | explore | explain | scenarios | export-ssp | sweep
+| sweep-plot | rig-emulator.
 
 Exit codes: 0 done; 1 a run failed or diverged, or an expectation failed; 2 bad input (one
 line naming the file, the field and the fix; nothing was run or written); 130 Ctrl-C;
@@ -38,6 +38,7 @@ def parser() -> argparse.ArgumentParser:
     from fascdf.cli.plot import add_plot_command
     from fascdf.cli.run import add_run_commands
     from fascdf.cli.scenarios import add_scenarios_command
+    from fascdf.explore.cli import add_explore_command
     from fascdf.tools.rig_emulator.cli import add_rig_commands
     from fascdf.tools.sweep.cli import add_sweep_commands  # cheap: dask loads when a sweep runs
 
@@ -50,6 +51,7 @@ def parser() -> argparse.ArgumentParser:
     add_check_command(sub)
     add_plot_command(sub)
     add_compare_command(sub)
+    add_explore_command(sub)
     add_scenarios_command(sub)
     add_sweep_commands(sub)
     add_rig_commands(sub)

@@ -159,11 +159,16 @@ def command_run(args: argparse.Namespace) -> int:
     system = assemble_requested(load_requested_scenario(request), request)
     plan = plan_run(system, args)
     plan.folder.lock()
+    from fascdf.explore.cli import start_monitor
+
     try:
+        plan.monitor = start_monitor(system, args)
         result = run_planned(plan)
         return write_results(plan, result)
     finally:
         plan.folder.release()
+        if plan.monitor is not None:
+            plan.monitor.close()
 
 
 @dataclass
@@ -179,6 +184,7 @@ class RunPlan:
     quiet: bool
     signal_format: str             # csv, mat or parquet (fascdf.sim.scenario.SIGNAL_FORMATS)
     staged: list[Path] = field(default_factory=list)   # the staging folder, once the FMUs initialised
+    monitor: Any = None            # fascdf.explore.monitor.Monitor of --monitor, serving
 
 
 def plan_run(system: Any, args: argparse.Namespace) -> RunPlan:
@@ -224,13 +230,19 @@ def run_planned(plan: RunPlan) -> Any:
         progress, close = console.progress_reporter(plan.system.steps, plan.quiet)
         try:
             result = run_system(plan.system, progress, realtime=plan.realtime, loop=plan.loop,
-                                on_initialised=lambda: _stage(plan))
+                                on_initialised=lambda: _stage(plan),
+                                on_recording=plan.monitor.attach if plan.monitor is not None else None)
         finally:
             close()
-    except BaseException:
+    except BaseException as error:
         if plan.staged:
             plan.folder.keep_incomplete()
+        if plan.monitor is not None:
+            plan.monitor.finish("interrupted" if isinstance(error, KeyboardInterrupt) else "failed",
+                                str(error) or type(error).__name__, None)
         raise
+    if plan.monitor is not None:
+        plan.monitor.finish(result.status, result.error, result.realtime)
     result.loop_note = result.loop_note or plan.loop_note
     if not plan.staged:
         if result.parameter_rule is not None:
@@ -356,6 +368,9 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
 
     run = sub.add_parser("run", help="run a scenario (.toml or .ssp): signals, indexes, figures")
     add_scenario_options(run)
+    from fascdf.explore.cli import add_monitor_options
+
+    add_monitor_options(run)
     run.add_argument("--out", default=None, metavar="DIR",
                      help="results folder (default results/<scenario>/); replaced only by a run that completes")
     run.add_argument("--quiet", action="store_true", help="no progress, no summary (errors still print)")

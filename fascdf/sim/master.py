@@ -117,7 +117,8 @@ def choose_loop(system: System, requested: str = "auto") -> tuple[str, str | Non
 
 def run_system(system: System, progress: ProgressCallback | None = None,
                progress_every: int = 2000, realtime: float | None = None, loop: str = "auto",
-               on_initialised: Callable[[], None] | None = None) -> RunResult:
+               on_initialised: Callable[[], None] | None = None,
+               on_recording: Callable[[np.ndarray, np.ndarray], None] | None = None) -> RunResult:
     """Run the system to its stop time (or to the first failure, a divergence, Ctrl-C or SIGTERM).
 
     realtime: pace communication points against the wall clock, `realtime` simulated
@@ -128,6 +129,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
     on_initialised: called once every FMU has accepted its parameters and initialised,
     before the first step (`fascdf run` makes its results folder there, so a parameter an
     FMU refuses leaves none).
+    on_recording: given the record (times, samples[row, signal]) once, before the first step;
+    the loops fill it in order, times first (`fascdf run --monitor` reads it while they step).
     """
     slot_of = slot_layout(system)
     per_slot_bounds = slot_bounds(system, list(slot_of))
@@ -179,6 +182,8 @@ def run_system(system: System, progress: ProgressCallback | None = None,
         times[0] = start
         samples[0] = [current[s] for s in record_slots]
         state.rows = 1
+        if on_recording is not None:
+            on_recording(times, samples)
         run_loop = _run_native if chosen == "native" else _run_python
         if system.mode == "continuous":
             from fascdf.sim.continuous import run_continuous

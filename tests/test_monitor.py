@@ -1,0 +1,132 @@
+"""`fascdf run --monitor` (issue 24): the live view reads the loop's record while it steps
+(a paced compiled run through the API; a rig emulator run in headless Chromium)."""
+from __future__ import annotations
+
+import json
+import queue
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from browser_support import browser_or_skip
+from compiled_support import make_tree
+
+from fascdf.explore.monitor import recorded_rows
+
+REPO = Path(__file__).resolve().parent.parent
+STARTUP_TIMEOUT = 60.0
+
+
+@pytest.fixture(scope="module")
+def tree(fmu_dir: Path, compiled_dirs: dict[int, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """fmus/ with the Python blocks, RigInterface.fmu and the compiled blocks; scenarios/ pointing at them."""
+    return make_tree(tmp_path_factory.mktemp("monitor_tree"), fmu_dir, compiled_dirs[2])
+
+
+def test_recorded_rows_is_the_first_row_not_written() -> None:
+    times = np.full(1001, np.nan)
+    assert recorded_rows(times) == 0
+    for rows in (1, 2, 500, 1000, 1001):
+        times[:rows] = np.arange(rows) * 1e-3
+        assert recorded_rows(times) == rows
+
+
+@contextmanager
+def monitored_run(*arguments: str) -> Iterator[tuple[subprocess.Popen, str]]:
+    """`fascdf run ... --monitor --monitor-port 0` as a child; (the process, the monitor's URL)."""
+    process = subprocess.Popen([sys.executable, "-m", "fascdf", "run", *arguments, "--monitor", "--monitor-port", "0",
+                                "--quiet", "--no-figures"], cwd=REPO, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    lines: queue.Queue[str | None] = queue.Queue()
+
+    def read() -> None:
+        for line in process.stderr:
+            lines.put(line)
+        lines.put(None)
+
+    threading.Thread(target=read, daemon=True).start()
+    try:
+        seen = []
+        deadline = time.monotonic() + STARTUP_TIMEOUT
+        while True:
+            line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            assert line is not None, "the run ended without a monitor: " + "".join(seen)
+            seen.append(line)
+            if line.startswith("monitor: http://127.0.0.1:"):
+                yield process, line.split("monitor: ", 1)[1].strip()
+                break
+    finally:
+        if process.poll() is None:
+            process.kill()
+        process.wait(timeout=30)
+        process.stdout.close()
+
+
+def live(url: str) -> dict[str, Any]:
+    with urllib.request.urlopen(url + "api/live", timeout=30) as response:
+        return json.load(response)
+
+
+def wait_for(condition: Any, timeout: float, what: str) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_the_monitor_follows_a_paced_run(tree: Path, tmp_path: Path) -> None:
+    scenario = tree / "scenarios" / "paper_sim_d2_c.toml"
+    with monitored_run(str(scenario), "--realtime", "1", "--stop-time", "2.5", "--out", str(tmp_path / "run")) as (
+            process, url):
+        first = wait_for(lambda: (d := live(url))["status"] == "running" and d["time"] > 0.2 and d, 30, "stepping")
+        second = wait_for(lambda: (d := live(url))["time"] > first["time"] + 0.2 and d, 30, "the time to advance")
+        assert second["steps_done"] > first["steps_done"] > 0 and second["status"] == "running"
+        assert [f["file"] for f in second["figures"]][:2] == ["fig2_link_angle.png", "fig3_tracking_error.png"]
+        assert all(curve.get("zoom") is None for f in second["figures"] for curve in f["curves"])
+        assert process.wait(timeout=60) == 0
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["run"]["completed"] and metrics["run"]["realtime"]["steps"] == 25000
+
+
+@pytest.fixture(scope="module")
+def browser() -> Any:
+    yield from browser_or_skip()
+
+
+def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, rig_port: int, tmp_path: Path) -> None:
+    from selenium.webdriver.common.by import By
+
+    from fascdf.explore.browser import console_errors
+
+    fmus = tree / "fmus"
+    with monitored_run(str(tree / "scenarios" / "rig_lockstep.toml"), "--set", f"plant.port={rig_port}",
+                       "--swap", f"observer={fmus / 'CdfObserverC.fmu'}", "--swap",
+                       f"controller={fmus / 'FasControllerC.fmu'}", "--step", "1e-3", "--stop-time", "4",
+                       "--realtime", "1", "--out", str(tmp_path / "rig")) as (process, url):
+        browser.get(url)
+
+        def shown() -> tuple[str, float]:
+            status = browser.find_element(By.TAG_NAME, "body").get_attribute("data-status")
+            return status, float(browser.find_element(By.ID, "time").get_attribute("data-time"))
+
+        status, first = wait_for(lambda: (s := shown())[1] > 0.3 and s, 30, "the page to show the rig run")
+        assert status == "running"
+        status, later = wait_for(lambda: (s := shown())[1] > first + 0.3 and s, 30, "the page's time to advance")
+        assert browser.find_element(By.ID, "scenario").text == "rig_lockstep"
+        assert len(browser.find_elements(By.CSS_SELECTOR, ".figure .main-svg")) >= 6
+        assert process.wait(timeout=60) == 0
+    assert browser.find_element(By.TAG_NAME, "body").get_attribute("data-status") == "completed"
+    assert console_errors(browser) == []
+    metrics = json.loads((tmp_path / "rig" / "metrics.json").read_text())
+    assert metrics["run"]["completed"] and metrics["rig_datagrams_lost"] == 0
