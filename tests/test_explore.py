@@ -16,6 +16,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from browser_support import browser_or_skip
 from compiled_support import make_tree
@@ -23,9 +24,10 @@ from compiled_support import make_tree
 from fascdf.cli import main, parser
 from fascdf.cli.run import read_request
 from fascdf.explore.cli import serve
-from fascdf.explore.plots import label_html
+from fascdf.explore.plots import MAX_POINTS, label_html
 from fascdf.explore.save import toml_value
 from fascdf.explore.session import Explorer, ExplorerApp
+from fascdf.sim.figures import envelope
 from fascdf.sim.results import read_metrics
 
 ALPHA = "observer.alpha"
@@ -182,6 +184,18 @@ def test_controls_come_from_the_fmus(server: Any) -> None:
     assert controls["controller.r"]["value"] == "12.0"
     assert controls["observer.W[1,2]"]["group"] == "W"
     assert not [name for name, c in controls.items() if c["variable"] in ("L", "y", "u")]  # no outputs, inputs
+
+
+def test_the_envelope_keeps_every_bins_extremes_with_or_without_nan() -> None:
+    """fascdf.sim.figures.envelope: the NaN-free fast path picks the samples the NaN-aware one does."""
+    rng = np.random.default_rng(24)
+    times, values = np.arange(300_001) * 1e-4, rng.standard_normal(300_001)
+    x, y = envelope(times, values, MAX_POINTS)
+    assert MAX_POINTS <= len(x) < 1.2 * MAX_POINTS and np.all(np.diff(x) > 0)
+    assert (y.min(), y.max()) == (values.min(), values.max())
+    size = -(-len(values) // (MAX_POINTS // 2))   # the bin size envelope takes
+    values[int(np.argsort(values[:size])[size // 2])] = np.nan   # neither extreme of the first bin
+    assert np.array_equal(envelope(times, values, MAX_POINTS)[0], x)   # the NaN-aware path: the same samples
 
 
 def test_labels_and_values() -> None:

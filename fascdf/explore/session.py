@@ -24,7 +24,7 @@ from fascdf.explore.web import App, Reply
 from fascdf.files import atomic_write
 from fascdf.sim.expectations import evaluate_expectations
 from fascdf.sim.master import RunResult, run_system
-from fascdf.sim.results import compute_indexes, expectation_values
+from fascdf.sim.results import compute_indexes, evaluate_on_run
 from fascdf.sim.scenario import load_scenario
 from fascdf.sim.system import System, assemble, parameter_rule_error, typed_parameters
 
@@ -146,8 +146,9 @@ class Explorer:
 
     def _payload(self, good: GoodRun, plots: bool) -> dict[str, Any]:
         system, result = good.system, good.result
+        own = {e.key: e.expression for e in system.scenario.expectations if e.expression is not None}
         outcomes = evaluate_expectations(system.scenario.expectations, result.status,
-                                         expectation_values(system, result))
+                                         {**good.indexes, **evaluate_on_run(own, system, result)})
         payload: dict[str, Any] = {
             "status": result.status, "run": good.number, "message": None, "field": None,
             "indexes": {key: {"value": value, "text": index_text(value)} for key, value in good.indexes.items()},

@@ -49,9 +49,12 @@ def envelope(times: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS
     size = math.ceil(n / (max_points // 2))
     whole = n // size * size
     blocks = values[:whole].reshape(-1, size)
-    with np.errstate(invalid="ignore"):
-        low, high = np.nanargmin(np.where(np.isnan(blocks), np.inf, blocks), axis=1), \
-            np.nanargmax(np.where(np.isnan(blocks), -np.inf, blocks), axis=1)
+    if not np.isnan(blocks).any():   # the common case, ten times faster (the explorer draws on every change)
+        low, high = blocks.argmin(axis=1), blocks.argmax(axis=1)
+    else:
+        with np.errstate(invalid="ignore"):
+            low, high = np.nanargmin(np.where(np.isnan(blocks), np.inf, blocks), axis=1), \
+                np.nanargmax(np.where(np.isnan(blocks), -np.inf, blocks), axis=1)
     base = np.arange(blocks.shape[0]) * size
     index = np.concatenate([np.sort(np.stack([base + low, base + high], axis=1), axis=1).ravel(),
                             np.arange(whole, n)])
