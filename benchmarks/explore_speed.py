@@ -79,20 +79,26 @@ def change_to_plot(driver: Any, scenario: str, changes: int) -> dict[str, Any]:
     try:
         driver.get(read_url(process.stdout))
         wait(driver, "return document.body.dataset.state === 'idle' && document.body.dataset.run")
-        samples, runs = [], []
+        samples, runs, replies, draws = [], [], [], []
         for k in range(changes):
             before = driver.execute_script("return document.body.dataset.run")
             field = driver.find_element(By.NAME, "observer.alpha")
             field.send_keys(Keys.CONTROL, "a")
             field.send_keys(ALPHAS[k % len(ALPHAS)])
             wait(driver, f"return document.body.dataset.state === 'idle' && document.body.dataset.run !== '{before}'")
-            samples.append(float(driver.execute_script("return document.body.dataset.changeToPlotMs")))
+            timing = driver.execute_script("const d = document.body.dataset; "
+                                           "return [d.changeToPlotMs, d.replyMs, d.drawMs]")
+            samples.append(float(timing[0]))
+            replies.append(float(timing[1]))
+            draws.append(float(timing[2]))
             runs.append(float(driver.find_element(By.ID, "status").text.split(" in ")[1].split(" s")[0]))
     finally:
         process.terminate()
         process.wait(timeout=30)
     return {"scenario": scenario, "samples_ms": samples, "median_ms": statistics.median(samples),
-            "max_ms": max(samples), "server_run_s": runs, "debounce_ms": 150}
+            "max_ms": max(samples), "server_run_s": runs, "reply_ms": replies, "draw_ms": draws,
+            "median_reply_ms": statistics.median(replies), "median_draw_ms": statistics.median(draws),
+            "debounce_ms": 150}
 
 
 def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool) -> dict[str, Any]:
@@ -100,13 +106,14 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     arguments = ["run", scenario, "--realtime", "1", "--stop-time", str(stop_time), "--quiet", "--no-figures",
                  "--out", str(out)]
     process = child(arguments + (["--monitor", "--monitor-port", "0"] if monitor else []))
-    updates = None
+    updates = draw = None
     try:
         if driver is not None:
             driver.get(read_url(process.stderr))
         process.wait(timeout=stop_time * 10 + 120)
         if driver is not None:
-            updates = int(driver.execute_script("return document.body.dataset.updates || 0"))
+            updates, draw = driver.execute_script("return [Number(document.body.dataset.updates || 0), "
+                                                  "Number(document.body.dataset.drawMs || 0)]")
             driver.get("about:blank")
     finally:
         if process.poll() is None:
@@ -116,7 +123,7 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     pacing = json.loads((out / "metrics.json").read_text())["run"]["realtime"]
     return {"on_time_fraction": pacing["on_time_fraction"], "late_steps": pacing["late_steps"],
             "overruns": pacing["overruns"], "p99_lateness_s": pacing["p99_lateness_s"],
-            "max_lateness_s": pacing["max_lateness_s"], "page_updates": updates,
+            "max_lateness_s": pacing["max_lateness_s"], "page_updates": updates, "page_last_draw_ms": draw,
             "page_updates_per_s": updates / stop_time if updates is not None else None}
 
 

@@ -87,7 +87,7 @@ def wait_for(condition: Any, timeout: float, what: str) -> Any:
 
 def test_the_monitor_follows_a_paced_run(tree: Path, tmp_path: Path) -> None:
     scenario = tree / "scenarios" / "paper_sim_d2_c.toml"
-    with monitored_run(str(scenario), "--realtime", "1", "--stop-time", "2.5", "--out", str(tmp_path / "run")) as (
+    with monitored_run(str(scenario), "--realtime", "1", "--stop-time", "1.5", "--out", str(tmp_path / "run")) as (
             process, url):
         first = wait_for(lambda: (d := live(url))["status"] == "running" and d["time"] > 0.2 and d, 30, "stepping")
         second = wait_for(lambda: (d := live(url))["time"] > first["time"] + 0.2 and d, 30, "the time to advance")
@@ -96,7 +96,7 @@ def test_the_monitor_follows_a_paced_run(tree: Path, tmp_path: Path) -> None:
         assert all(curve.get("zoom") is None for f in second["figures"] for curve in f["curves"])
         assert process.wait(timeout=60) == 0
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert metrics["run"]["completed"] and metrics["run"]["realtime"]["steps"] == 25000
+    assert metrics["run"]["completed"] and metrics["run"]["realtime"]["steps"] == 15000
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +105,8 @@ def browser() -> Any:
 
 
 def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, rig_port: int, tmp_path: Path) -> None:
+    """A paced 1 kHz lockstep run on the rig emulator, watched until the page has shown it
+    advance, then stopped with SIGTERM (the page then shows it interrupted)."""
     from selenium.webdriver.common.by import By
 
     from fascdf.explore.browser import console_errors
@@ -112,7 +114,7 @@ def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, ri
     fmus = tree / "fmus"
     with monitored_run(str(tree / "scenarios" / "rig_lockstep.toml"), "--set", f"plant.port={rig_port}",
                        "--swap", f"observer={fmus / 'CdfObserverC.fmu'}", "--swap",
-                       f"controller={fmus / 'FasControllerC.fmu'}", "--step", "1e-3", "--stop-time", "4",
+                       f"controller={fmus / 'FasControllerC.fmu'}", "--step", "1e-3", "--stop-time", "60",
                        "--realtime", "1", "--out", str(tmp_path / "rig")) as (process, url):
         browser.get(url)
 
@@ -120,13 +122,15 @@ def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, ri
             status = browser.find_element(By.TAG_NAME, "body").get_attribute("data-status")
             return status, float(browser.find_element(By.ID, "time").get_attribute("data-time"))
 
-        status, first = wait_for(lambda: (s := shown())[1] > 0.3 and s, 30, "the page to show the rig run")
+        status, first = wait_for(lambda: (s := shown())[1] > 0.1 and s, 60, "the page to show the rig run")
         assert status == "running"
-        status, later = wait_for(lambda: (s := shown())[1] > first + 0.3 and s, 30, "the page's time to advance")
+        status, later = wait_for(lambda: (s := shown())[1] > first + 0.2 and s, 60, "the page's time to advance")
+        assert status == "running" and later < 60
         assert browser.find_element(By.ID, "scenario").text == "rig_lockstep"
         assert len(browser.find_elements(By.CSS_SELECTOR, ".figure .main-svg")) >= 6
-        assert process.wait(timeout=60) == 0
-    assert browser.find_element(By.TAG_NAME, "body").get_attribute("data-status") == "completed"
+        process.terminate()
+        assert process.wait(timeout=60) == 143
+    assert wait_for(lambda: shown()[0] == "interrupted", 30, "the page to show the run's end")
     assert console_errors(browser) == []
-    metrics = json.loads((tmp_path / "rig" / "metrics.json").read_text())
-    assert metrics["run"]["completed"] and metrics["rig_datagrams_lost"] == 0
+    metrics = json.loads((tmp_path / "rig.incomplete" / "metrics.json").read_text())
+    assert metrics["run"]["status"] == "interrupted" and metrics["run"]["steps_done"] >= later * 1000

@@ -1,8 +1,8 @@
 """The screenshots of docs/explore.md, taken in headless Chromium (fascdf.explore.browser):
 
 - docs/figures/explore.png: `fascdf explore paper_sim_d2_c`, alpha = 2 pinned, alpha = 3 shown;
-- docs/figures/monitor.png: `fascdf run rig_lockstep --realtime 1 --monitor` against the rig
-  emulator (`fascdf rig-emulator`), some seconds into the run.
+- docs/figures/monitor.png: `fascdf run rig_lockstep --compiled --realtime 1 --monitor` against
+  the rig emulator (`fascdf rig-emulator`), some seconds into the run.
 
     fascdf build                          # the FMUs, the compiled blocks included
     python docs/data/make_screenshots.py
@@ -51,9 +51,9 @@ def monitor_shot(driver: object, target: Path, seconds: float) -> None:
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         port = int(emulator.stdout.readline().split("listening on 127.0.0.1:")[1].split()[0])
-        run = child(["run", "rig_lockstep", "--set", f"plant.port={port}", "--realtime", "1", "--stop-time",
-                     str(seconds + 5), "--quiet", "--no-figures", "--monitor", "--monitor-port", "0", "--out",
-                     str(Path(tempfile.mkdtemp(prefix="shots_")) / "rig")])
+        run = child(["run", "rig_lockstep", "--compiled", "--set", f"plant.port={port}", "--realtime", "1",
+                     "--stop-time", str(seconds + 5), "--quiet", "--no-figures", "--monitor", "--monitor-port", "0",
+                     "--out", str(Path(tempfile.mkdtemp(prefix="shots_")) / "rig")])
         try:
             driver.get(read_url(run.stderr))
             wait(driver, f"return Number(document.getElementById('time').dataset.time) > {seconds}", seconds + 120)

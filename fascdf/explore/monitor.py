@@ -21,7 +21,7 @@ from fascdf.explore.web import App, Reply
 from fascdf.sim.system import System
 
 WINDOW = 10.0       # seconds of simulated time in the rolling view
-MAX_POINTS = 1000   # per curve: the page redraws ~20 times a second
+MAX_POINTS = 500    # per curve: the page redraws up to 20 times a second
 LINGER = 2.0        # seconds a watched monitor waits for its page to see the run's end
 
 

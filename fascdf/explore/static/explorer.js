@@ -129,11 +129,16 @@
     busy += 1;
     setState();
     try {
+      const sent = performance.now();
       const reply = await api("POST", "run", {set: currentSet(), plots: true});
+      const received = performance.now();
       if (mine === sequence) {
         await show(reply);
-        // from the change to its run's plots drawn, the debounce included (benchmarks/explore_speed.py)
-        if (since !== null && reply.status === "completed") body.dataset.changeToPlotMs = (performance.now() - since).toFixed(1);
+        if (since !== null && reply.status === "completed") {   // what benchmarks/explore_speed.py reads
+          const drawn = performance.now();
+          Object.assign(body.dataset, {changeToPlotMs: (drawn - since).toFixed(1), replyMs: (received - sent).toFixed(1),
+                                       drawMs: (drawn - received).toFixed(1)});
+        }
       }
     } catch (error) {
       if (mine === sequence) show({status: "failed", message: `error: the server did not answer (${error})`});

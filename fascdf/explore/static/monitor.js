@@ -28,9 +28,11 @@
     }
     text("run-message", live.error ? `error: ${live.error}` : "");
     const container = document.getElementById("figures");
+    const started = performance.now();
     await Promise.all(live.figures.map((figure) =>
       FascdfPlots.draw(FascdfPlots.figureElement(container, figure.file), figure, null)));
     body.dataset.updates = String(++updates);
+    body.dataset.drawMs = (performance.now() - started).toFixed(1);
   }
 
   async function poll() {

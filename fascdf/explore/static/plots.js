@@ -32,9 +32,9 @@ const FascdfPlots = (() => {
   function layout(figure) {
     const zoomed = Boolean(figure.zoom);
     const result = {
-      title: {text: figure.title, font: {size: 13}}, height: 270, margin: {l: 60, r: 12, t: 34, b: 40},
+      title: {text: figure.title, font: {size: 13}}, height: 280, margin: {l: 60, r: 12, t: 34, b: 64},
       xaxis: {domain: zoomed ? [0, 0.64] : [0, 1], title: {text: "time t [s]"}},
-      yaxis: {title: {text: figure.ylabel}}, legend: {orientation: "h", y: -0.22}, uirevision: "keep",
+      yaxis: {title: {text: figure.ylabel}}, legend: {orientation: "h", x: 0, y: -0.3, yanchor: "top"}, uirevision: "keep",
       showlegend: true,
     };
     if (zoomed) {
