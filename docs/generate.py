@@ -428,8 +428,10 @@ def explore_speed() -> str:
     lines = [f"From [`{name}`](../{name}) ({document['date'][:10]}; {machine['cpus']} cores, shared, load average "
              f"{machine['load_before'][0]:.1f} at the start):", "",
              f"- change to plot, `{settings['scenario']}`, {len(change['samples_ms'])} changes of alpha: median "
-             f"{change['median_ms']:.0f} ms, at most {change['max_ms']:.0f} ms (the server's runs took "
-             f"{min(runs):.2f} to {max(runs):.2f} s of it, the debounce {change['debounce_ms']} ms);",
+             f"{change['median_ms']:.0f} ms, at most {change['max_ms']:.0f} ms: the debounce "
+             f"{change['debounce_ms']} ms, "
+             f"the request to its reply {change['median_reply_ms']:.0f} ms (median; the runs themselves "
+             f"{min(runs):.2f} to {max(runs):.2f} s), drawing the plots {change['median_draw_ms']:.0f} ms;",
              f"- on-time fraction of `fascdf run {settings['scenario']} --realtime 1 --stop-time "
              f"{settings['stop_time_s']:g}`, {settings['repeats']} runs each, taking turns:", "",
              "| run | on time (median) | against no `--monitor` | each run | page updates per second |",
