@@ -74,7 +74,8 @@ def call(url: str, document: Any = None, content_type: str = "application/json",
 
 def cli_run(scenario: Path, out: Path, *options: str) -> dict[str, Any]:
     """`fascdf run` in this process (the same code path as the console), its metrics.json."""
-    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--no-figures", *options]) == 0
+    options = ("--quiet", "--no-figures", "--format", "parquet", *options)   # parquet: the quickest to write
+    assert main(["run", str(scenario), "--out", str(out), *options]) == 0
     return read_metrics(out)
 
 
