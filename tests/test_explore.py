@@ -113,6 +113,27 @@ def test_api_refusal_is_the_cli_message_and_keeps_the_run(server: Any, scenario:
     assert unknown["status"] == "refused" and "did you mean alpha" in unknown["message"], unknown
 
 
+def test_api_refusal_at_initialisation_is_the_cli_message(server: Any, scenario: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """An unobservable disturbance model: the observer refuses it when it initialises (nothing steps)."""
+    unobservable = {"observer.S[1]": "1", "observer.S[2]": "0", "observer.W[1,2]": "0", "observer.W[2,1]": "0"}
+    capsys.readouterr()
+    options = [item for key, value in unobservable.items() for item in ("--set", f"{key}={value}")]
+    assert main(["run", str(scenario), "--out", str(tmp_path / "x"), "--quiet", *options]) == 2
+    cli_message = capsys.readouterr().err.strip()
+    assert "observer (CdfObserverC.fmu) refused it when initialising" in cli_message
+    _, reply, _ = call(server.url + "api/run", {"set": unobservable})
+    assert (reply["status"], reply["message"]) == ("refused", cli_message)
+
+
+def test_controls_show_the_preset(scenario: Path, tmp_path: Path) -> None:
+    args = parser().parse_args(["explore", str(scenario), "--set", f"{ALPHA}=3", "--set", "plant.d2_shape=sine"])
+    explorer = Explorer(read_request(args), tmp_path)
+    controls = {c["name"]: c for c in explorer.description()["controls"]}
+    assert (controls[ALPHA]["value"], controls[ALPHA]["default"]) == ("3.0", "2.0")
+    assert (controls["plant.d2_shape"]["value"], controls["plant.d2_shape"]["default"]) == ("sine", "triangle")
+
+
 def test_a_newer_request_supersedes_the_run_in_progress(server: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     """The first run is held at its first progress report until the second request holds its
     ticket; then it must stop there, and the second must run."""
@@ -156,6 +177,14 @@ def test_only_its_own_files_and_json_posts(server: Any) -> None:
         assert call(base + path)[0] == 404, path
     assert call(base + "api/run", b'{"set": {}}', content_type="text/plain")[0] == 415  # no cross-site form post
     assert call(base, headers={"Host": "attacker.example"})[0] == 403                   # no DNS rebinding
+
+
+def test_a_bad_port_is_one_line(scenario: Path, server: Any, tmp_path: Path,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    for port, problem in (("99999", "is not a port"), (str(server.port), "the port is in use")):
+        assert main(["explore", str(scenario), "--out", str(tmp_path), "--port", port]) == 2
+        error = capsys.readouterr().err.strip()
+        assert error.startswith(f"error: --port: {port}: {problem}") and "\n" not in error, error
 
 
 def test_host_requires_the_token(scenario: Path, tmp_path: Path) -> None:

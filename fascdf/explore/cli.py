@@ -37,6 +37,8 @@ def serve(app: App, host: str | None, port: int, option: str) -> WebServer:
     """The page's server on 127.0.0.1, or on `host` with a token (UserError when the port is taken)."""
     from fascdf.explore.web import WebServer
 
+    if not 0 <= port <= 65535:
+        raise UserError(option, str(port), "is not a port", "give 1..65535, or 0 for any free port")
     token = secrets.token_urlsafe(24) if host is not None else None
     try:
         return WebServer(app, host if host is not None else "127.0.0.1", port, token)
