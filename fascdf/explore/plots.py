@@ -1,8 +1,9 @@
 """The scenario's [[figures]] as data for the page's interactive plots.
 
 Each curve is sent decimated to its min/max envelope (fascdf.sim.figures.envelope: no peak
-lost) of at most MAX_POINTS points per panel, as base64 float32 (a tenth of the size of JSON
-numbers, decoded by the page into typed arrays that plotly.js draws directly). Labels are
+lost) of about MAX_POINTS points per panel, as base64 float32 (5.3 characters a value, where
+JSON spells out up to 17 digits; decoded by the page into typed arrays, which plotly.js draws
+directly). Labels are
 matplotlib mathtext in the scenario files; the page gets them as the few HTML tags plotly.js
 renders (<sub>, <sup>) with Unicode letters and accents.
 """
