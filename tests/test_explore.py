@@ -23,10 +23,10 @@ from compiled_support import make_tree
 
 from fascdf.cli import main, parser
 from fascdf.cli.run import read_request
-from fascdf.explore.cli import serve
 from fascdf.explore.plots import MAX_POINTS, label_html
 from fascdf.explore.save import toml_value
 from fascdf.explore.session import Explorer, ExplorerApp
+from fascdf.explore.web import serve
 from fascdf.sim.figures import envelope
 from fascdf.sim.results import read_metrics
 

@@ -1,6 +1,6 @@
 """The shape of the code base: layers, import cycles, module sizes, lint.
 
-- fascdf is layered: base (errors, files) < fmi < sim < tools < cli. A module imports only
+- fascdf is layered: base (errors, files) < fmi < sim < tools < cli (explore beside it). A module imports only
   from its own layer or the layers below it, at module level or inside a function.
 - The FMU-side packages (fascdf_common and the blocks) are bundled into FMUs without fascdf:
   they never import it.
@@ -39,7 +39,7 @@ def layer(module: str) -> int:
         return LAYERS["base"]
     if parts[1] in ("errors", "files"):
         return LAYERS["base"]
-    if parts[1] in ("__main__", "cli"):
+    if parts[1] in ("__main__", "cli", "explore"):   # explore: the browser's front end, beside the CLI
         return LAYERS["cli"]
     return LAYERS[parts[1]]
 

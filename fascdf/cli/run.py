@@ -159,7 +159,7 @@ def command_run(args: argparse.Namespace) -> int:
     system = assemble_requested(load_requested_scenario(request), request)
     plan = plan_run(system, args)
     plan.folder.lock()
-    from fascdf.explore.cli import start_monitor
+    from fascdf.explore.monitor import start_monitor
 
     try:
         plan.monitor = start_monitor(system, args)
@@ -368,7 +368,7 @@ def add_run_commands(sub: argparse._SubParsersAction) -> None:
 
     run = sub.add_parser("run", help="run a scenario (.toml or .ssp): signals, indexes, figures")
     add_scenario_options(run)
-    from fascdf.explore.cli import add_monitor_options
+    from fascdf.explore.monitor import add_monitor_options
 
     add_monitor_options(run)
     run.add_argument("--out", default=None, metavar="DIR",

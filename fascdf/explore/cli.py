@@ -1,20 +1,13 @@
-"""`fascdf explore [SCENARIO]` and the `--monitor` options of `fascdf run`."""
+"""`fascdf explore [SCENARIO]`."""
 from __future__ import annotations
 
 import argparse
-import errno
-import secrets
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
 
 from fascdf.errors import UserError
 
-if TYPE_CHECKING:
-    from fascdf.explore.web import App, WebServer
-
 DEFAULT_PORT = 8765          # fascdf explore
-DEFAULT_MONITOR_PORT = 8766  # fascdf run --monitor
 #: the explorer's default: the compiled blocks when they are built (a 30 s run in a fraction of a second)
 DEFAULT_SCENARIOS = ("paper_sim_d2_c", "paper_sim_d2")
 
@@ -33,26 +26,10 @@ def default_scenario() -> str:
     return DEFAULT_SCENARIOS[-1]
 
 
-def serve(app: App, host: str | None, port: int, option: str) -> WebServer:
-    """The page's server on 127.0.0.1, or on `host` with a token (UserError when the port is taken)."""
-    from fascdf.explore.web import WebServer
-
-    if not 0 <= port <= 65535:
-        raise UserError(option, str(port), "is not a port", "give 1..65535, or 0 for any free port")
-    token = secrets.token_urlsafe(24) if host is not None else None
-    try:
-        return WebServer(app, host if host is not None else "127.0.0.1", port, token)
-    except OSError as error:
-        if error.errno == errno.EADDRINUSE:
-            raise UserError(option, str(port), "the port is in use", f"give another {option}, or 0 for any "
-                            "free port") from None
-        raise UserError(option, f"{host}:{port}", f"cannot serve there ({error.strerror or error})",
-                        "give an address of this machine") from None
-
-
 def command_explore(args: argparse.Namespace) -> int:
     from fascdf.cli.run import read_request
     from fascdf.explore.session import Explorer, ExplorerApp
+    from fascdf.explore.web import serve
 
     args.scenario = args.scenario or default_scenario()
     explorer = Explorer(read_request(args), Path(args.out))
@@ -90,25 +67,3 @@ def add_explore_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="results/explore", metavar="DIR",
                    help="where \"save\" writes NAME.toml and the results folder NAME/ (default results/explore)")
     p.set_defaults(func=command_explore)
-
-
-def add_monitor_options(run: argparse.ArgumentParser) -> None:
-    run.add_argument("--monitor", action="store_true",
-                     help="serve a live view of the run (rolling window of the figures, status) at the URL printed")
-    run.add_argument("--monitor-port", type=int, default=DEFAULT_MONITOR_PORT, metavar="PORT",
-                     help=f"port of --monitor (default {DEFAULT_MONITOR_PORT}; 0: any free one)")
-    run.add_argument("--monitor-host", default=None, metavar="HOST",
-                     help="serve --monitor on this address instead of 127.0.0.1; the URL then carries a token")
-
-
-def start_monitor(system: Any, args: argparse.Namespace) -> Any:
-    """The monitor of a run (None without --monitor), serving from now on."""
-    if not getattr(args, "monitor", False):
-        return None
-    from fascdf.explore.monitor import Monitor
-
-    monitor = Monitor(system)
-    server = serve(monitor, args.monitor_host, args.monitor_port, "--monitor-port").start()
-    monitor.server = server
-    print(f"monitor: {server.url}", file=sys.stderr, flush=True)
-    return monitor

@@ -9,7 +9,9 @@ and decimates the window to MAX_POINTS per curve; the page asks about 20 times a
 """
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 import threading
 import time as clock
 from typing import Any
@@ -17,11 +19,12 @@ from typing import Any
 import numpy as np
 
 from fascdf.explore.plots import figures_payload
-from fascdf.explore.web import App, Reply
+from fascdf.explore.web import App, Reply, serve
 from fascdf.sim.system import System
 
 WINDOW = 10.0       # seconds of simulated time in the rolling view
 MAX_POINTS = 500    # per curve: the page redraws up to 20 times a second
+DEFAULT_PORT = 8766  # fascdf run --monitor-port
 LINGER = 2.0        # seconds a watched monitor waits for its page to see the run's end
 
 
@@ -107,3 +110,23 @@ class Monitor(App):
                         figures=figures_payload(system.scenario.figure_specs, times[first:], window, MAX_POINTS,
                                                 zoom_panels=False))
         return document
+
+
+def add_monitor_options(run: argparse.ArgumentParser) -> None:
+    run.add_argument("--monitor", action="store_true",
+                     help="serve a live view of the run (rolling window of the figures, status) at the URL printed")
+    run.add_argument("--monitor-port", type=int, default=DEFAULT_PORT, metavar="PORT",
+                     help=f"port of --monitor (default {DEFAULT_PORT}; 0: any free one)")
+    run.add_argument("--monitor-host", default=None, metavar="HOST",
+                     help="serve --monitor on this address instead of 127.0.0.1; the URL then carries a token")
+
+
+def start_monitor(system: Any, args: argparse.Namespace) -> Any:
+    """The monitor of a run (None without --monitor), serving from now on."""
+    if not getattr(args, "monitor", False):
+        return None
+    monitor = Monitor(system)
+    server = serve(monitor, args.monitor_host, args.monitor_port, "--monitor-port").start()
+    monitor.server = server
+    print(f"monitor: {server.url}", file=sys.stderr, flush=True)
+    return monitor

@@ -12,10 +12,12 @@ the app as `--set` types them.
 """
 from __future__ import annotations
 
+import errno
 import hmac
 import importlib.util
 import ipaddress
 import json
+import secrets
 import sys
 import threading
 import traceback
@@ -219,3 +221,18 @@ class Handler(BaseHTTPRequestHandler):
         if reply is None:
             return self._refuse(HTTPStatus.NOT_FOUND, "not found")
         return self._json(*reply)
+
+
+def serve(app: App, host: str | None, port: int, option: str) -> WebServer:
+    """The page's server on 127.0.0.1, or on `host` with a token (UserError when the port is taken)."""
+    if not 0 <= port <= 65535:
+        raise UserError(option, str(port), "is not a port", "give 1..65535, or 0 for any free port")
+    token = secrets.token_urlsafe(24) if host is not None else None
+    try:
+        return WebServer(app, host if host is not None else "127.0.0.1", port, token)
+    except OSError as error:
+        if error.errno == errno.EADDRINUSE:
+            raise UserError(option, str(port), "the port is in use", f"give another {option}, or 0 for any "
+                            "free port") from None
+        raise UserError(option, f"{host}:{port}", f"cannot serve there ({error.strerror or error})",
+                        "give an address of this machine") from None
