@@ -4,6 +4,7 @@ written here from the model's variable list.
 
 `EVENTS` (tests/native/me_events.h) has every kind of event: a time event, a bouncing ball
 (a state event), a step event and, when `terminate_time` is set, a terminateSimulation.
+`LATCH` (tests/native/me_latch.h): a discrete state that follows its input at events.
 """
 from __future__ import annotations
 
@@ -65,6 +66,14 @@ EVENTS = MeModel("me_events.h", nx=5, nz=1, der_vr=16, indicator_vr=21, variable
     _param("terminate_time", 13, 1e300), _param("g", 14, 9.81), _param("h0", 15, 1.0),
     _param("fail_time", 22, 1e300), _param("chatter_time", 23, 1e300), _param("nan_time", 24, 1e300)))
 
+
+LATCH = MeModel("me_latch.h", nx=1, nz=0, der_vr=16, indicator_vr=17, variables=(
+    MeVar("u", 1, "input", 0.0),
+    MeVar("x", 2, "output", state=0, depends_on=("x",)),
+    MeVar("q", 3, "output", variability="discrete"),
+    _param("t_switch", 4, 1e300),
+    MeVar("updates", 5, "output", variability="discrete")))
+"""A latch: q = (t >= t_switch) XOR (u > 0.5) at every event, x' = q (tests/native/me_latch.h)."""
 
 #: the units of VENDOR_ARM (FMI BaseUnit attributes)
 VENDOR_UNITS = {"deg": ('rad="1" factor="0.017453292519943295"', 0.017453292519943295),

@@ -13,9 +13,13 @@
  *   step's end when the event is within 1e-13 relative of it; n = max(1, ceil(span /
  *   max_substep * (1 - 1e-12))) equal RK4 sub-steps; after each, the point is evaluated and
  *   every component's CompletedIntegratorStep called; a time event, or a step event
- *   (enterEventMode), runs every component's event iteration (EnterEventMode,
- *   NewDiscreteStates / UpdateDiscreteStates until none is needed, EnterContinuousTimeMode,
- *   the states read back, the next time event) and the integration goes on from there;
+ *   (enterEventMode), is an event of the whole system, as in a flattened model: every
+ *   component enters Event Mode, then passes in step order (each component's inputs from the
+ *   current values, one NewDiscreteStates / UpdateDiscreteStates, its outputs published, so a
+ *   component's new discrete values reach those after it in the same pass and those before it
+ *   in the next) until no component asks for another (at most 100 passes), then every
+ *   component's EnterContinuousTimeMode, its states read back and its next time event; the
+ *   integration goes on from there, up to the earliest time event of any component;
  * - a right-hand-side evaluation: time and states into every component, then in step order
  *   each component's inputs (the sources' values of the same instant) and outputs, then every
  *   held input once more (its source may come later in the order), then the derivatives;
@@ -35,7 +39,7 @@
 #include "transfers.h"
 
 #define ML_EXPORT __attribute__((visibility("default")))
-#define MC_ABI_VERSION 1
+#define MC_ABI_VERSION 2
 /* more event iterations than this at one instant is an error (MAX_EVENT_ITERATIONS in Python) */
 #define MC_MAX_EVENT_ITERATIONS 100
 
@@ -53,6 +57,7 @@ typedef struct {
     int32_t fmi_version;
     int32_t nx;                   /* its continuous states */
     int32_t offset;               /* the first of them in mc_system.x */
+    int32_t asking;               /* its last update asked for another event iteration */
     void *instance;
     void *set_time, *set_states, *get_derivatives, *completed, *get_states;
     void *enter_event_mode, *update_discrete_states, *enter_continuous_time_mode;
@@ -125,8 +130,6 @@ static int set_states(mc_run_state *r, int32_t i, const double *x)
     return status > 1 ? fail_call(r, i, MC_SET_STATES, status) : 0;
 }
 
-/* The connections at the point set before: in step order each component's inputs, then its
-   outputs published; then every held input once more (Flattened.evaluate's two passes). */
 /* Component i's inputs into the FMU (its in_values as they are). */
 static int set_inputs(mc_run_state *r, int32_t i)
 {
@@ -145,26 +148,40 @@ static void take_held(ml_component *c, const double *current)
         c->in_values[c->held_position[j]] = current[c->held_slot[j]] * c->held_scale[j];
 }
 
+/* Its held and direct inputs from the current values. */
+static void take_inputs(ml_component *c, const double *current)
+{
+    take_held(c, current);
+    for (int32_t j = 0; j < c->n_direct; j++)
+        c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
+}
+
+/* Component i's outputs into the current values. */
+static int publish(mc_run_state *r, int32_t i)
+{
+    ml_component *c = &r->m->system->components[i];
+    if (c->n_out <= 0)
+        return 0;
+    for (int32_t p = 0; p < c->n_gets; p++) {
+        const fmi3Status status = ml_transfer_get(c, &c->gets[p]);
+        if (status > fmi3Warning)
+            return fail_transfer(r, i, ML_CALL_GET, p, (int)status);
+    }
+    for (int32_t j = 0; j < c->n_out; j++)
+        r->m->system->current[c->first_slot + j] = c->out_values[j];
+    return 0;
+}
+
+/* The connections at the point set before: in step order each component's inputs, then its
+   outputs published; then every held input once more (Flattened.evaluate's two passes). */
 static int exchange(mc_run_state *r)
 {
     ml_system *s = r->m->system;
     double *current = s->current;
     for (int32_t i = 0; i < s->n_components; i++) {
-        ml_component *c = &s->components[i];
-        take_held(c, current);
-        for (int32_t j = 0; j < c->n_direct; j++)
-            c->in_values[c->direct_position[j]] = current[c->direct_slot[j]] * c->direct_scale[j];
-        if (set_inputs(r, i))
+        take_inputs(&s->components[i], current);
+        if (set_inputs(r, i) || publish(r, i))
             return 1;
-        if (c->n_out > 0) {
-            for (int32_t p = 0; p < c->n_gets; p++) {
-                const fmi3Status status = ml_transfer_get(c, &c->gets[p]);
-                if (status > fmi3Warning)
-                    return fail_transfer(r, i, ML_CALL_GET, p, (int)status);
-            }
-            for (int32_t j = 0; j < c->n_out; j++)
-                current[c->first_slot + j] = c->out_values[j];
-        }
     }
     for (int32_t i = 0; i < s->n_components; i++) {
         ml_component *c = &s->components[i];
@@ -277,62 +294,78 @@ static int completed(mc_run_state *r, double t, const double *x, bool *enter)
     return 0;
 }
 
-/* The event iteration of component i at t: Event Mode, the discrete states until none is
-   needed, Continuous-Time Mode, its states into x, its next time event. */
-static int event_iteration(mc_run_state *r, int32_t i, double *x)
+/* One NewDiscreteStates / UpdateDiscreteStates of component i: *needed, its next time event. */
+static int update_discrete_states(mc_run_state *r, int32_t i, bool *needed)
 {
     mc_component *c = &r->m->components[i];
-    int status = (int)((fmi2EnterEventModeTYPE *)c->enter_event_mode)(c->instance);
-    if (status > 1)
-        return fail_call(r, i, MC_ENTER_EVENT_MODE, status);
-    bool defined = false, settled = false;
-    double next = 0.0;
-    for (int iteration = 0; iteration < MC_MAX_EVENT_ITERATIONS && !settled; iteration++) {
-        bool needed, terminate;
-        if (c->fmi_version == 2) {
-            fmi2EventInfo info = { 0 };
-            status = (int)((fmi2NewDiscreteStatesTYPE *)c->update_discrete_states)(c->instance, &info);
-            needed = info.newDiscreteStatesNeeded != fmi2False;
-            terminate = info.terminateSimulation != fmi2False;
-            defined = info.nextEventTimeDefined != fmi2False;
-            next = info.nextEventTime;
-        } else {
-            fmi3Boolean update = fmi3False, stop = fmi3False, nominals = fmi3False, values = fmi3False;
-            fmi3Boolean has_next = fmi3False;
-            fmi3Float64 when = 0.0;
-            status = (int)((fmi3UpdateDiscreteStatesTYPE *)c->update_discrete_states)(
-                c->instance, &update, &stop, &nominals, &values, &has_next, &when);
-            needed = update;
-            terminate = stop;
-            defined = has_next;
-            next = when;
-        }
-        if (status > 1)
-            return fail_call(r, i, MC_UPDATE_DISCRETE_STATES, status);
-        if (terminate)
-            return stopped_by(r, i, MC_UPDATE_DISCRETE_STATES, ML_TERMINATED);
-        settled = !needed;
+    int status;
+    bool terminate, defined;
+    double next;
+    if (c->fmi_version == 2) {
+        fmi2EventInfo info = { 0 };
+        status = (int)((fmi2NewDiscreteStatesTYPE *)c->update_discrete_states)(c->instance, &info);
+        *needed = info.newDiscreteStatesNeeded != fmi2False;
+        terminate = info.terminateSimulation != fmi2False;
+        defined = info.nextEventTimeDefined != fmi2False;
+        next = info.nextEventTime;
+    } else {
+        fmi3Boolean update = fmi3False, stop = fmi3False, nominals = fmi3False, values = fmi3False;
+        fmi3Boolean has_next = fmi3False;
+        fmi3Float64 when = 0.0;
+        status = (int)((fmi3UpdateDiscreteStatesTYPE *)c->update_discrete_states)(
+            c->instance, &update, &stop, &nominals, &values, &has_next, &when);
+        *needed = update;
+        terminate = stop;
+        defined = has_next;
+        next = when;
     }
-    if (!settled)
-        return stopped_by(r, i, MC_UPDATE_DISCRETE_STATES, MC_EVENT_LOOP);
-    status = (int)((fmi2EnterContinuousTimeModeTYPE *)c->enter_continuous_time_mode)(c->instance);
     if (status > 1)
-        return fail_call(r, i, MC_ENTER_CONTINUOUS_TIME_MODE, status);
+        return fail_call(r, i, MC_UPDATE_DISCRETE_STATES, status);
+    if (terminate)
+        return stopped_by(r, i, MC_UPDATE_DISCRETE_STATES, ML_TERMINATED);
     c->next_event = defined ? next : NAN;
-    if (c->nx > 0) {
-        status = (int)((fmi2GetContinuousStatesTYPE *)c->get_states)(c->instance, x + c->offset, (size_t)c->nx);
-        if (status > 1)
-            return fail_call(r, i, MC_GET_STATES, status);
-    }
+    c->asking = *needed;
     return 0;
 }
 
+/* The joint event iteration at an event of any component (Flattened.events): every component
+   in Event Mode; passes in step order (its inputs from the current values, one update, its
+   outputs published) until none asks for another, at most MC_MAX_EVENT_ITERATIONS; then every
+   component in Continuous-Time Mode, its states into x. */
 static int events(mc_run_state *r, double *x)
 {
+    ml_system *s = r->m->system;
+    const int32_t n = s->n_components;
     r->fresh = false;
-    for (int32_t i = 0; i < r->m->system->n_components; i++) {
-        if (event_iteration(r, i, x))
-            return 1;
+    for (int32_t i = 0; i < n; i++) {
+        mc_component *c = &r->m->components[i];
+        const int status = (int)((fmi2EnterEventModeTYPE *)c->enter_event_mode)(c->instance);
+        if (status > 1)
+            return fail_call(r, i, MC_ENTER_EVENT_MODE, status);
+    }
+    bool asking = true;
+    for (int iteration = 0; iteration < MC_MAX_EVENT_ITERATIONS && asking; iteration++) {
+        asking = false;
+        for (int32_t i = 0; i < n; i++) {
+            take_inputs(&s->components[i], s->current);
+            bool needed;
+            if (set_inputs(r, i) || update_discrete_states(r, i, &needed) || publish(r, i))
+                return 1;
+            asking = asking || needed;
+        }
+    }
+    if (asking)   /* the components still asking are those with mc_component.asking set */
+        return stopped_by(r, 0, MC_UPDATE_DISCRETE_STATES, MC_EVENT_LOOP);
+    for (int32_t i = 0; i < n; i++) {
+        mc_component *c = &r->m->components[i];
+        int status = (int)((fmi2EnterContinuousTimeModeTYPE *)c->enter_continuous_time_mode)(c->instance);
+        if (status > 1)
+            return fail_call(r, i, MC_ENTER_CONTINUOUS_TIME_MODE, status);
+        if (c->nx > 0) {
+            status = (int)((fmi2GetContinuousStatesTYPE *)c->get_states)(c->instance, x + c->offset, (size_t)c->nx);
+            if (status > 1)
+                return fail_call(r, i, MC_GET_STATES, status);
+        }
     }
     return 0;
 }

@@ -194,20 +194,31 @@ class _ModelExchange:
     def _event_iteration(self, t: float, enter: bool = True) -> None:
         """Event Mode at time t: the event iteration, then Continuous-Time Mode (the FMU's
         states re-read when it changed them, the next time event, the solver restarted)."""
-        names = self._names
         if enter:
-            self.fmpy_call(names["fmi2EnterEventMode"], self._fmu.enterEventMode)
-        update = names["fmi2NewDiscreteStates"]
+            self.enter_event_mode()
         for _ in range(MAX_EVENT_ITERATIONS):
-            needed, terminate, _nominals, changed, next_defined, next_time = self._update_discrete_states()
-            if terminate:
-                self._terminated(t, update)
-            if not needed:
+            if not self.update_discrete_states(t):
                 break
         else:
             self._too_many_event_iterations(t)
-        self.fmpy_call(names["fmi2EnterContinuousTimeMode"], self._fmu.enterContinuousTimeMode)
+        self.enter_continuous_time_mode(t)
+
+    def enter_event_mode(self) -> None:
+        self.fmpy_call(self._names["fmi2EnterEventMode"], self._fmu.enterEventMode)
+
+    def update_discrete_states(self, t: float) -> bool:
+        """One NewDiscreteStates / UpdateDiscreteStates at t (terminateSimulation raises):
+        whether the FMU asks for another."""
+        needed, terminate, _nominals, _changed, next_defined, next_time = self._update_discrete_states()
+        if terminate:
+            self._terminated(t, self._names["fmi2NewDiscreteStates"])
         self._next_event = float(next_time) if next_defined else None
+        return bool(needed)
+
+    def enter_continuous_time_mode(self, t: float) -> None:
+        """Continuous-Time Mode after the event iteration at t: the states re-read, the
+        solver restarted, the indicators read (the next time event is the last update's)."""
+        self.fmpy_call(self._names["fmi2EnterContinuousTimeMode"], self._fmu.enterContinuousTimeMode)
         self._read_states()   # re-read always: cheap, and right whatever the FMU flags
         self.integrator.reset(t)
         if self.nz:
@@ -231,11 +242,11 @@ class _ModelExchange:
         """The time event the FMU asked for (None: none)."""
         return self._next_event
 
-    def event_iteration(self, t: float) -> None:
-        """An event at t handled by the master's continuous mode (fascdf.sim.continuous)."""
+    def count_time_event(self, t: float) -> None:
+        """An event at t of the master's continuous mode (fascdf.sim.continuous): counted as a
+        time event of this FMU when its time event was due."""
         if self._next_event is not None and self._next_event <= t + 1e-13 * max(1.0, abs(t)):
             self.time_events += 1
-        self._event_iteration(t)
 
     def call(self, function: str, *args: Any) -> None:
         if function == "setupExperiment":

@@ -8,8 +8,12 @@ states, then evaluates the connections in the schedule's step order (a component
 then its outputs, so algebraic feedthrough sees its sources' values of the same instant), sets
 every input once more from those values and reads the derivatives; the event indicators and
 completedIntegratorStep likewise. An event of any component (a time event, a zero crossing,
-a step event) stops the solver there; every component then runs its event iteration and the
-solver restarts. The outputs are sampled at each communication point for the recording, the
+a step event) stops the solver there and is an event of the whole system, as in a flattened
+model: every component enters Event Mode, the event iteration runs over all of them in step
+order with the connections evaluated between them (one component's new discrete values reach
+the next in the same iteration) until none asks for another, then all return to
+Continuous-Time Mode and the solver restarts once; the next time event is the earliest of any
+component. The outputs are sampled at each communication point for the recording, the
 divergence check and the indexes.
 """
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 
 from fascdf.errors import SimulationError
 from fascdf.fmi.integrators import Cvode, IntegratorError, Rk4
+from fascdf.fmi.model_exchange import MAX_EVENT_ITERATIONS
 from fascdf.fmi.status import FmiCallError
 from fascdf.sim.plan import ComponentPlan, Recording
 from fascdf.sim.system import System
@@ -51,20 +56,27 @@ class _Flattened:
             elif instance.nz:
                 instance.indicator_function(t, buffer, z)
 
+    def _take_inputs(self, plan: ComponentPlan) -> None:
+        """The component's inputs from its sources' current values."""
+        current, values = self.current, plan.in_values
+        for position, slot, scale in plan.held:
+            values[position] = current[slot] * scale
+        for position, slot, scale in plan.direct:
+            values[position] = current[slot] * scale
+        plan.instance.set_reals(plan.in_vrs, values, plan.n_in)
+
+    def _publish(self, plan: ComponentPlan) -> None:
+        """The component's outputs into the current values."""
+        plan.instance.get_reals(plan.out_vrs, plan.out_values, plan.n_out)
+        self.current[plan.first_slot:plan.end_slot] = plan.out_values[:]
+
     def evaluate(self, t: float, x: Any) -> None:
         """Time and states into every component, then the connections in step order."""
         self._set_states(t, x)
         current = self.current
         for plan in self.plans:
-            values = plan.in_values
-            for position, slot, scale in plan.held:
-                values[position] = current[slot] * scale
-            for position, slot, scale in plan.direct:
-                values[position] = current[slot] * scale
-            instance = plan.instance
-            instance.set_reals(plan.in_vrs, values, plan.n_in)
-            instance.get_reals(plan.out_vrs, plan.out_values, plan.n_out)
-            current[plan.first_slot:plan.end_slot] = plan.out_values[:]
+            self._take_inputs(plan)
+            self._publish(plan)
         for plan in self.plans:   # every input of the same instant (a held one's source may come later)
             values = plan.in_values
             for position, slot, scale in plan.held:
@@ -100,13 +112,43 @@ class _Flattened:
         return min(times) if times else None
 
     def events(self, t: float, x: Any) -> None:
-        """Every component's event iteration at t; the states they hold afterwards into x."""
+        """The joint event iteration at t, as a flattened model's: every component in Event
+        Mode; then passes in step order: each component's inputs from its sources' values (those
+        of this pass for a source before it), one NewDiscreteStates / UpdateDiscreteStates, its
+        outputs published; until no component asks for another (at most MAX_EVENT_ITERATIONS
+        passes); then every component in Continuous-Time Mode, the states they hold into x."""
+        for instance in self.instances:
+            instance.count_time_event(t)
+            instance.enter_event_mode()
+        for _ in range(MAX_EVENT_ITERATIONS):
+            asking = []
+            for plan in self.plans:
+                self._take_inputs(plan)
+                if plan.instance.update_discrete_states(t):
+                    asking.append(plan.instance.name)
+                self._publish(plan)
+            if not asking:
+                break
+        else:
+            raise JointEventLoop(asking, t)
         for instance, (a, b) in zip(self.instances, self.state_spans):
-            instance.event_iteration(t)
+            instance.enter_continuous_time_mode(t)
             for i, value in enumerate(instance.integrator.x[:b - a]):
                 x[a + i] = value
         self.evaluate(t, x)
 
+
+class JointEventLoop(Exception):
+    """The joint event iteration did not settle: the components still asking, the time."""
+
+    def __init__(self, asking: list[str], t: float) -> None:
+        super().__init__(asking, t)
+        self.asking, self.t = asking, t
+
+    def failure(self) -> SimulationError:
+        return SimulationError("system", "", self.t, f"more than {MAX_EVENT_ITERATIONS} event iterations of all "
+                               f"components together ({', '.join(self.asking)} still asking for new discrete "
+                               "states: the discrete states never settle)")
 
 def run_continuous(system: System, plans: list[ComponentPlan], current: list[float], bounds: list[float],
                    recording: Recording, state: Any, stop_request: Any, progress: Any, progress_every: int,
@@ -154,6 +196,8 @@ def run_continuous(system: System, plans: list[ComponentPlan], current: list[flo
                                       f"({messages(failure)})") from None
             except IntegratorError as error:
                 raise SimulationError("system", "", t, f"{settings.solver} integration failed ({error})") from None
+            except JointEventLoop as loop:
+                raise loop.failure() from None
             for plan in plans:
                 out = current[plan.first_slot:plan.end_slot]
                 if out and (not math.isfinite(sum(out)) or max(out) > plan.limit or min(out) < -plan.limit):

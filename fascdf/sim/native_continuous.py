@@ -19,17 +19,18 @@ from typing import Any
 from fascdf.errors import SimulationError
 from fascdf.fmi.native import NativeEntry, function_address
 from fascdf.fmi.status import FmiCallError
+from fascdf.sim.continuous import JointEventLoop
 from fascdf.sim.loop_library import LoopLibraryUnavailable
 from fascdf.sim.plan import ComponentPlan, Recording
 from fascdf.sim.system import System
 
-MC_ABI_VERSION = 1
+MC_ABI_VERSION = 2
 #: the Model Exchange calls of a component, in the order of continuous_loop.c's MC_* codes
 #: (FMI 2 names; the instance's _names give its version's)
 CALLS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2CompletedIntegratorStep",
          "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode", "fmi2GetContinuousStates")
 CALL_BASE = 3        # ml_outcome.call of a Model Exchange call: CALL_BASE + its index in CALLS
-EVENT_LOOP = 7       # ml_outcome.code: the event iteration did not settle
+EVENT_LOOP = 7       # ml_outcome.code: the joint event iteration did not settle (mc_component.asking)
 #: mc_component's function fields, in CALLS order of what they hold
 _FIELDS = ("set_time", "set_states", "get_derivatives", "completed", "enter_event_mode", "update_discrete_states",
            "enter_continuous_time_mode", "get_states")
@@ -39,7 +40,7 @@ _p = ctypes.c_void_p
 
 class _McComponent(ctypes.Structure):
     _fields_ = [("fmi_version", ctypes.c_int32), ("nx", ctypes.c_int32), ("offset", ctypes.c_int32),
-                ("instance", _p),
+                ("asking", ctypes.c_int32), ("instance", _p),
                 ("set_time", _p), ("set_states", _p), ("get_derivatives", _p), ("completed", _p),
                 ("get_states", _p), ("enter_event_mode", _p), ("update_discrete_states", _p),
                 ("enter_continuous_time_mode", _p), ("next_event", ctypes.c_double)]
@@ -187,6 +188,9 @@ def run_native_continuous(system: System, plans: list[ComponentPlan], current: l
             state.steps_done, state.rows = outcome.steps_done, native.loop.rows
             if outcome.code == STOPPED:
                 raise KeyboardInterrupt
+            if outcome.code == EVENT_LOOP:
+                asking = [p.instance.name for p, c in zip(plans, native.components) if c.asking]
+                raise JointEventLoop(asking, native.data.failure_time).failure()
             if outcome.code != DONE:
                 plan = plans[outcome.component]
                 t = native.data.failure_time
@@ -196,8 +200,6 @@ def run_native_continuous(system: System, plans: list[ComponentPlan], current: l
                         plan.instance.check(function, outcome.status)
                     elif outcome.code == TERMINATED:
                         plan.instance._terminated(t, function)
-                    elif outcome.code == EVENT_LOOP:
-                        event_loop_failure(plan.instance, function, t)
                 except FmiCallError as failure:
                     raise SimulationError(failure.instance, "", t, f"{failure.function} failed "
                                           f"({messages(failure)})") from None
@@ -215,11 +217,3 @@ def run_native_continuous(system: System, plans: list[ComponentPlan], current: l
                       **native.statistics()}
     return statistics
 
-
-def event_loop_failure(instance: Any, function: str, t: float) -> None:
-    """The event iteration that did not settle, as fascdf.fmi.model_exchange reports it."""
-    from fascdf.fmi.model_exchange import MAX_EVENT_ITERATIONS
-
-    instance.messages.append(f"[Error] {function}: more than {MAX_EVENT_ITERATIONS} event iterations at "
-                             f"t = {t:.9g} (the FMU's discrete states never settle)")
-    raise FmiCallError(instance.name, f"{function} (event iteration)", 3, instance.messages)
