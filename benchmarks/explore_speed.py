@@ -106,14 +106,15 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     arguments = ["run", scenario, "--realtime", "1", "--stop-time", str(stop_time), "--quiet", "--no-figures",
                  "--out", str(out)]
     process = child(arguments + (["--monitor", "--monitor-port", "0"] if monitor else []))
-    updates = draw = None
+    updates = draw = reply_total = draw_total = replies = None
     try:
         if driver is not None:
             driver.get(read_url(process.stderr))
         process.wait(timeout=stop_time * 10 + 120)
         if driver is not None:
-            updates, draw = driver.execute_script("return [Number(document.body.dataset.updates || 0), "
-                                                  "Number(document.body.dataset.drawMs || 0)]")
+            updates, draw, reply_total, draw_total, replies = driver.execute_script(
+                "const d = document.body.dataset; return [Number(d.updates || 0), Number(d.drawMs || 0), "
+                "Number(d.replyMsTotal || 0), Number(d.drawMsTotal || 0), Number(d.replies || d.updates || 0)]")
             driver.get("about:blank")
     finally:
         if process.poll() is None:
@@ -124,7 +125,9 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     return {"on_time_fraction": pacing["on_time_fraction"], "late_steps": pacing["late_steps"],
             "overruns": pacing["overruns"], "p99_lateness_s": pacing["p99_lateness_s"],
             "max_lateness_s": pacing["max_lateness_s"], "page_updates": updates, "page_last_draw_ms": draw,
-            "page_updates_per_s": updates / stop_time if updates is not None else None}
+            "page_updates_per_s": updates / stop_time if updates is not None else None,
+            "page_replies": replies, "page_mean_reply_ms": reply_total / replies if replies else None,
+            "page_mean_draw_ms": draw_total / updates if updates else None}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,11 +148,19 @@ def main(argv: list[str] | None = None) -> int:
             for way in WAYS:
                 runs[way].append(paced_run(driver if way == "monitor_page" else None, args.scenario, args.stop_time,
                                            way != "no_monitor"))
-                print(f"{way}: {runs[way][-1]['on_time_fraction']:.4%} on time", flush=True)
+                run = runs[way][-1]
+                page = (f", page {run['page_updates_per_s']:.1f} updates/s, api/live reply "
+                        f"{run['page_mean_reply_ms']:.1f} ms, draw {run['page_mean_draw_ms']:.1f} ms"
+                        if run["page_updates"] else "")
+                print(f"{way}: {run['on_time_fraction']:.4%} on time{page}", flush=True)
     finally:
         driver.quit()
     on_time = {way: {"runs": runs[way], "median_on_time_fraction":
                      statistics.median(r["on_time_fraction"] for r in runs[way])} for way in WAYS}
+    watched = runs["monitor_page"]
+    page = {"median_updates_per_s": statistics.median(r["page_updates_per_s"] for r in watched),
+            "median_reply_ms": statistics.median(r["page_mean_reply_ms"] or 0.0 for r in watched),
+            "median_draw_ms": statistics.median(r["page_mean_draw_ms"] or 0.0 for r in watched)}
     baseline = on_time["no_monitor"]["median_on_time_fraction"]
     document = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -159,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
                      "stop_time_s": args.stop_time, "realtime": 1.0},
         "change_to_plot": explore,
         "on_time": on_time,
+        "monitor_page": page,
         "on_time_ratio_to_no_monitor": {way: on_time[way]["median_on_time_fraction"] / baseline if baseline else None
                                         for way in WAYS},
     }

@@ -134,3 +134,59 @@ def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, ri
     assert console_errors(browser) == []
     metrics = json.loads((tmp_path / "rig.incomplete" / "metrics.json").read_text())
     assert metrics["run"]["status"] == "interrupted" and metrics["run"]["steps_done"] >= later * 1000
+
+
+def shown_window(browser: Any) -> dict[str, list[tuple[list[float], list[float]]]]:
+    """Each figure's curves as the page shows them: (x, y) of every trace."""
+    return browser.execute_script(
+        "const out = {}; for (const element of document.querySelectorAll('.figure')) "
+        "out[element.dataset.figure] = element.data.map((trace) => [Array.from(trace.x), Array.from(trace.y)]); "
+        "return out;")
+
+
+def expected_window(times: np.ndarray, values: np.ndarray, size: int, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The rolling window computed here, bin by bin: each whole bin of `size` rows (counted
+    from row 0) as its smallest and largest sample in time order, the rows after the last
+    whole bin as they are; the last `points` points of that."""
+    index: list[int] = []
+    whole = len(values) // size * size
+    for start in range(0, whole if size > 1 else 0, size):
+        block = values[start:start + size]
+        index += sorted((start + int(np.argmin(block)), start + int(np.argmax(block))))
+    index += range(whole if size > 1 else 0, len(values))
+    kept = np.array(index[-points:])
+    return times[kept].astype(np.float32), values[kept].astype(np.float32)
+
+
+def test_the_monitor_page_keeps_the_last_window_of_the_recorded_signals(browser: Any, tree: Path,
+                                                                         tmp_path: Path) -> None:
+    """A paced run watched from its start to its end with a 0.5 s window: the page, which
+    appended the rows of every reply, shows at the end exactly the envelope of the last
+    0.5 s of the signals the run wrote (float32, as sent)."""
+    from fascdf.explore.browser import console_errors
+    from fascdf.sim.figures import curve_values
+    from fascdf.sim.results import read_run
+
+    scenario = tree / "scenarios" / "paper_sim_d2_c.toml"
+    with monitored_run(str(scenario), "--realtime", "1", "--stop-time", "4", "--monitor-window", "0.5",
+                       "--format", "mat", "--out", str(tmp_path / "run")) as (process, url):
+        browser.get(url)
+        wait_for(lambda: browser.execute_script("return Number(document.body.dataset.replies || 0) > 0"), 30,
+                 "the page's first reply")
+        assert process.wait(timeout=60) == 0
+        wait_for(lambda: browser.execute_script("return document.body.dataset.state === 'idle'"), 30,
+                 "the page to show the run's end")
+        shown = shown_window(browser)
+        replies = int(browser.execute_script("return document.body.dataset.replies"))
+    assert browser.execute_script("return document.body.dataset.status") == "completed"
+    assert console_errors(browser) == []
+    assert replies > 5   # the window was built from many replies, not one
+    metrics, run = read_run(tmp_path / "run")
+    size, points = 20, 500   # 0.5 s of 1e-4 s rows in bins for about 500 points (fascdf.explore.monitor)
+    assert len(run.times) == 40001
+    for spec in metrics["run"]["figures"]:
+        for j, curve in enumerate(spec["curves"]):
+            x, y = expected_window(run.times, curve_values(curve["expression"], run), size, points)
+            assert x[-1] == np.float32(4.0) and x[0] < np.float32(3.5 + 2 * size * 1e-4)
+            np.testing.assert_array_equal(np.array(shown[spec["file"]][j][0], dtype=np.float32), x)
+            np.testing.assert_array_equal(np.array(shown[spec["file"]][j][1], dtype=np.float32), y)

@@ -68,6 +68,17 @@ def panel(times: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS) -
     return {"x": encode(x), "y": encode(y)}
 
 
+def curve_style(j: int, curve: Mapping[str, Any]) -> dict[str, Any]:
+    """The label, dash and colour of a figure's j-th curve."""
+    return {"label": label_html(curve.get("label", curve["expression"])),
+            "dash": LINE_DASH.get(curve.get("style") or "-", "solid"), "color": j}
+
+
+def figure_heading(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """A figure's file, title and y label (its curves and zoom panel left to the caller)."""
+    return {"file": spec["file"], "title": label_html(spec["title"]), "ylabel": label_html(spec["ylabel"])}
+
+
 def figures_payload(specs: Sequence[Mapping[str, Any]], times: np.ndarray, signals: Mapping[str, np.ndarray],
                     max_points: int = MAX_POINTS, zoom_panels: bool = True) -> list[dict[str, Any]]:
     """Every figure's curves, decimated: the full run and, where the spec declares `zoom`
@@ -81,12 +92,9 @@ def figures_payload(specs: Sequence[Mapping[str, Any]], times: np.ndarray, signa
         curves = []
         for j, curve in enumerate(spec["curves"]):
             values = curve_arrays(curve["expression"], signals, len(times))
-            style = curve.get("style") or "-"
-            entry = {"label": label_html(curve.get("label", curve["expression"])),
-                     "dash": LINE_DASH.get(style, "solid"), "color": j, "full": panel(times, values, max_points)}
+            entry = {**curve_style(j, curve), "full": panel(times, values, max_points)}
             if tail is not None:
                 entry["zoom"] = panel(times[tail], values[tail], max_points)
             curves.append(entry)
-        out.append({"file": spec["file"], "title": label_html(spec["title"]), "ylabel": label_html(spec["ylabel"]),
-                    "zoom": zoom if zoomed else None, "curves": curves})
+        out.append({**figure_heading(spec), "zoom": zoom if zoomed else None, "curves": curves})
     return out

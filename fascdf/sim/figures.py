@@ -48,7 +48,14 @@ def envelope(times: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS
         return times, values
     size = math.ceil(n / (max_points // 2))
     whole = n // size * size
-    blocks = values[:whole].reshape(-1, size)
+    index = np.concatenate([envelope_index(values[:whole], size), np.arange(whole, n)])
+    return times[index], values[index]
+
+
+def envelope_index(values: np.ndarray, size: int) -> np.ndarray:
+    """The rows of the smallest and the largest value of each `size` rows, in order (len(values)
+    a multiple of size; a bin of NaNs gives its first row twice)."""
+    blocks = values.reshape(-1, size)
     if not np.isnan(blocks).any():   # the common case, ten times faster (the explorer draws on every change)
         low, high = blocks.argmin(axis=1), blocks.argmax(axis=1)
     else:
@@ -56,9 +63,7 @@ def envelope(times: np.ndarray, values: np.ndarray, max_points: int = MAX_POINTS
             low, high = np.nanargmin(np.where(np.isnan(blocks), np.inf, blocks), axis=1), \
                 np.nanargmax(np.where(np.isnan(blocks), -np.inf, blocks), axis=1)
     base = np.arange(blocks.shape[0]) * size
-    index = np.concatenate([np.sort(np.stack([base + low, base + high], axis=1), axis=1).ravel(),
-                            np.arange(whole, n)])
-    return times[index], values[index]
+    return np.sort(np.stack([base + low, base + high], axis=1), axis=1).ravel()
 
 
 def curve_values(expression: str, run: PlottedRun) -> np.ndarray:

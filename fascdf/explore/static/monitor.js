@@ -1,17 +1,26 @@
-// fascdf run --monitor: polls GET api/live about 20 times a second (the next request 50 ms
-// after the previous reply) and redraws the rolling window; stops when the run has ended.
+// fascdf run --monitor: asks GET api/live/NEXT about 20 times a second (NEXT: the first row
+// not yet received) for the rows recorded since; the server sends them as min/max bins and
+// this page keeps the rolling window (the last window_points points of each curve).
+// Asking and drawing are decoupled: replies queue up, and one animation frame draws all that
+// have arrived (plotly.js extendTraces, no new layout); stops when the run has ended.
 "use strict";
 (() => {
   const PERIOD_MS = 50;
   const FINAL = new Set(["completed", "diverged", "failed", "interrupted"]);
   const body = document.body;
+  const queue = [];     // replies not drawn yet
+  let next = 0;         // the first row the page does not have
+  let drawing = false;
+  let ended = false;
   let updates = 0;
+  let replyMsTotal = 0;
+  let drawMsTotal = 0;
 
   function text(id, value) {
     document.getElementById(id).textContent = value;
   }
 
-  async function show(live) {
+  function showStatus(live) {
     text("scenario", live.scenario);
     document.title = `fascdf monitor: ${live.scenario}`;
     body.dataset.status = live.status;
@@ -27,30 +36,86 @@
         `steps on time, ${live.realtime.overruns} overruns`);
     }
     text("run-message", live.error ? `error: ${live.error}` : "");
-    const container = document.getElementById("figures");
+  }
+
+  function concat(chunks) {
+    const out = new Float32Array(chunks.reduce((n, chunk) => n + chunk.length, 0));
+    let at = 0;
+    for (const chunk of chunks) {
+      out.set(chunk, at);
+      at += chunk.length;
+    }
+    return out;
+  }
+
+  // Draw the queued replies: from the last one that resets the window (drawn anew, its
+  // figures empty, then filled), the points of each curve appended in one go.
+  async function draw() {
     const started = performance.now();
-    await Promise.all(live.figures.map((figure) =>
-      FascdfPlots.draw(FascdfPlots.figureElement(container, figure.file), figure, null)));
+    const replies = queue.splice(0);
+    const reset = replies.map((live) => live.reset).lastIndexOf(true);
+    const drawn = reset >= 0 ? replies.slice(reset) : replies;
+    const container = document.getElementById("figures");
+    const windowPoints = drawn[drawn.length - 1].window_points;
+    if (reset >= 0) {
+      await Promise.all(drawn[0].figures.map((figure) => FascdfPlots.draw(
+        FascdfPlots.figureElement(container, figure.file),
+        {...figure, curves: figure.curves.map((curve) => ({...curve, full: {x: "", y: ""}}))}, null)));
+    }
+    const figures = drawn[0].figures.map((figure, i) => ({
+      file: figure.file,
+      xs: figure.curves.map((_, j) => concat(drawn.map((live) => FascdfPlots.decode(live.figures[i].curves[j].full.x)))),
+      ys: figure.curves.map((_, j) => concat(drawn.map((live) => FascdfPlots.decode(live.figures[i].curves[j].full.y)))),
+    }));
+    await Promise.all(figures.filter((figure) => figure.xs.some((x) => x.length)).map((figure) =>
+      FascdfPlots.extend(FascdfPlots.figureElement(container, figure.file), figure.xs, figure.ys, windowPoints)));
+    const took = performance.now() - started;
     body.dataset.updates = String(++updates);
-    body.dataset.drawMs = (performance.now() - started).toFixed(1);
+    body.dataset.drawMs = took.toFixed(1);
+    drawMsTotal += took;
+    body.dataset.drawMsTotal = drawMsTotal.toFixed(1);
+  }
+
+  function frame() {
+    drawing = true;
+    draw().finally(() => {
+      drawing = false;
+      if (queue.length) {
+        requestAnimationFrame(frame);
+      } else if (ended) {
+        body.dataset.state = "idle";
+      }
+    });
   }
 
   async function poll() {
+    const asked = performance.now();
     let live;
     try {
-      const response = await fetch("api/live", {cache: "no-store"});
+      const response = await fetch(`api/live/${next}`, {cache: "no-store"});
       live = await response.json();
     } catch (error) {
       text("status", `${body.dataset.status}; the run's process has ended (no more updates)`);
-      body.dataset.state = "idle";
+      ended = true;
+      if (!drawing) body.dataset.state = "idle";
       return;
     }
-    await show(live);
-    if (FINAL.has(live.status)) {
+    replyMsTotal += performance.now() - asked;
+    body.dataset.replies = String(Number(body.dataset.replies || 0) + 1);
+    body.dataset.replyMsTotal = replyMsTotal.toFixed(1);
+    next = live.next;
+    showStatus(live);
+    ended = FINAL.has(live.status);
+    if (live.figures.length && (live.reset || next > 0)) {
+      queue.push(live);
+      if (!drawing) {
+        drawing = true;
+        requestAnimationFrame(frame);
+      }
+    } else if (ended && !drawing) {
       body.dataset.state = "idle";
-      return;
     }
-    setTimeout(poll, PERIOD_MS);
+    if (!ended) setTimeout(poll, Math.max(0, PERIOD_MS - (performance.now() - asked)));
   }
 
   poll();
