@@ -8,7 +8,10 @@
 2. on-time fraction of `fascdf run SCENARIO --realtime 1 --stop-time S` (the pacing summary
    of metrics.json) in three ways, taking turns --repeats times so a busy spell of the shared
    machine falls on all: no --monitor; --monitor and no page; --monitor with the page open in
-   headless Chromium (asking about 20 times a second; the updates it drew are counted).
+   headless Chromium (asking about 20 times a second; the updates it drew, its mean api/live
+   reply and draw times are kept).
+3. the monitor's own Python time per api/live reply, in the benchmark's process on a
+   synthetic 10 kHz record: the whole window against the rows since the last reply.
 
     fascdf build                                      # the compiled blocks: fmus/*C.fmu
     python benchmarks/explore_speed.py [--changes 8] [--repeats 3] [--stop-time 5] [--out FILE]
@@ -130,6 +133,40 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
             "page_mean_draw_ms": draw_total / updates if updates else None}
 
 
+def server_reply(scenario: str, replies: int = 200) -> dict[str, Any]:
+    """The monitor's Python time per api/live reply (it competes with the loop for the GIL) and
+    the reply's size, for a 10 kHz run 10 s in, asked 20 times a second: the whole window
+    (what every reply computed before the page kept the window itself; now only a page's
+    first) against the rows since the page's last reply (now every other one)."""
+    import types
+
+    import numpy as np
+
+    from fascdf.explore.monitor import Monitor
+    from fascdf.sim.scenario import load_scenario
+
+    loaded = load_scenario(ROOT / "scenarios" / f"{scenario}.toml")
+    names = sorted({name for spec in loaded.figure_specs for curve in spec["curves"]
+                    for name in re.findall(r"[A-Za-z_]\w*\.[A-Za-z_]\w*", curve["expression"])})
+    steps, rows_per_reply = 300000, 500
+    system = types.SimpleNamespace(scenario=loaded, recorded=names, start_time=0.0, stop_time=30.0, steps=steps)
+    result: dict[str, Any] = {"rows_per_reply": rows_per_reply, "replies": replies}
+    for way in ("whole_window", "rows_since"):
+        times = np.full(steps + 1, np.nan)
+        monitor = Monitor(system)  # type: ignore[arg-type]
+        monitor.attach(times, np.random.default_rng(0).standard_normal((steps + 1, len(names))))
+        since, costs, size = 0, [], 0
+        for k in range(replies):
+            times[:100000 + rows_per_reply * k] = np.arange(100000 + rows_per_reply * k) * 1e-4
+            started = time.perf_counter()
+            document = monitor.live(since if way == "rows_since" else 0)
+            costs.append(time.perf_counter() - started)
+            since, size = document["next"], len(json.dumps(document))
+        result[way] = {"median_ms": 1e3 * statistics.median(costs), "reply_bytes": size}
+    result["ratio"] = result["whole_window"]["median_ms"] / result["rows_since"]["median_ms"]
+    return result
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default="paper_sim_d2_c")
@@ -139,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     load_before = os.getloadavg()
+    reply = server_reply(args.scenario)
+    print(f"api/live in the run's process: whole window {reply['whole_window']['median_ms']:.2f} ms, "
+          f"{reply['whole_window']['reply_bytes']} bytes; rows since the last reply "
+          f"{reply['rows_since']['median_ms']:.2f} ms, {reply['rows_since']['reply_bytes']} bytes", flush=True)
     driver = start_browser()
     try:
         explore = change_to_plot(driver, args.scenario, args.changes)
@@ -171,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         "change_to_plot": explore,
         "on_time": on_time,
         "monitor_page": page,
+        "server_reply": reply,
         "on_time_ratio_to_no_monitor": {way: on_time[way]["median_on_time_fraction"] / baseline if baseline else None
                                         for way in WAYS},
     }
