@@ -472,15 +472,28 @@ def explore_speed() -> str:
              f"{min(runs):.2f} to {max(runs):.2f} s), drawing the plots {change['median_draw_ms']:.0f} ms;",
              f"- on-time fraction of `fascdf run {settings['scenario']} --realtime 1 --stop-time "
              f"{settings['stop_time_s']:g}`, {settings['repeats']} runs each, taking turns:", "",
-             "| run | on time (median) | against no `--monitor` | each run | page updates per second |",
-             "|---|---|---|---|---|"]
+             "| run | on time (median) | against no `--monitor` | each run | page updates per second | "
+             "api/live reply, page's clock (mean) | drawing an update (mean) |",
+             "|---|---|---|---|---|---|---|"]
     for way, label in EXPLORE_WAYS.items():
         entry = document["on_time"][way]
         each = ", ".join(f"{r['on_time_fraction']:.2%}" for r in entry["runs"])
-        rates = [r["page_updates_per_s"] for r in entry["runs"] if r["page_updates_per_s"] is not None]
-        rate = f"{min(rates):.1f} to {max(rates):.1f}" if rates else ""
+        watched = [r for r in entry["runs"] if r["page_updates_per_s"] is not None]
+        rate, reply, draw = (f"{min(r[key] for r in watched):{spec}} to {max(r[key] for r in watched):{spec}}"
+                             if watched and all(r.get(key) is not None for r in watched) else ""
+                             for key, spec in (("page_updates_per_s", ".1f"), ("page_mean_reply_ms", ".0f"),
+                                               ("page_mean_draw_ms", ".0f")))
         ratio = document["on_time_ratio_to_no_monitor"][way]
-        lines.append(f"| {label} | {entry['median_on_time_fraction']:.2%} | {ratio:.4f} | {each} | {rate} |")
+        lines.append(f"| {label} | {entry['median_on_time_fraction']:.2%} | {ratio:.4f} | {each} | {rate} | "
+                     f"{reply}{' ms' if reply else ''} | {draw}{' ms' if draw else ''} |")
+    if reply_cost := document.get("server_reply"):
+        whole, since = reply_cost["whole_window"], reply_cost["rows_since"]
+        lines += ["", f"- the monitor's own Python time per api/live reply (in the run's process, where it competes "
+                  f"with the loop for the GIL), 10 kHz, 10 s window, {reply_cost['rows_per_reply']} new rows a reply: "
+                  f"the whole window {whole['median_ms']:.2f} ms and {whole['reply_bytes'] / 1000:.0f} kB (what every "
+                  f"reply computed before; now only a page's first), the rows since the page's last reply "
+                  f"{since['median_ms']:.2f} ms and {since['reply_bytes'] / 1000:.1f} kB "
+                  f"({reply_cost['ratio']:.0f} times less time; median of {reply_cost['replies']})."]
     return "\n".join(lines) + "\n"
 
 
