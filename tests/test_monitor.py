@@ -190,3 +190,43 @@ def test_the_monitor_page_keeps_the_last_window_of_the_recorded_signals(browser:
             assert x[-1] == np.float32(4.0) and x[0] < np.float32(3.5 + 2 * size * 1e-4)
             np.testing.assert_array_equal(np.array(shown[spec["file"]][j][0], dtype=np.float32), x)
             np.testing.assert_array_equal(np.array(shown[spec["file"]][j][1], dtype=np.float32), y)
+
+
+def test_the_replies_since_the_last_one_add_up_to_the_rolling_window() -> None:
+    """Without a browser: a page's replies (api/live/NEXT) appended and cut to window_points,
+    asked at uneven times while a record fills, end with the window computed bin by bin."""
+    import base64
+    import types
+
+    from fascdf.explore.monitor import Monitor
+
+    def floats(text: str) -> np.ndarray:
+        return np.frombuffer(base64.b64decode(text), dtype="<f4")
+
+    specs = [{"file": "a.png", "title": "a", "ylabel": "a",
+              "curves": [{"expression": "p.x"}, {"expression": "p.x * 2"}]}]
+    scenario = types.SimpleNamespace(name="synthetic", figure_specs=specs, record_interval=1)
+    system = types.SimpleNamespace(scenario=scenario, recorded=["p.x"], start_time=0.0, stop_time=3.0, steps=3000)
+    monitor = Monitor(system, window=1.0)   # type: ignore[arg-type]
+    assert (monitor.bin_rows, monitor.window_points) == (4, 500)
+    times, samples = np.full(3001, np.nan), np.full((3001, 1), np.nan)
+    values = np.sin(np.arange(3001) * 0.37) * np.arange(3001)
+    monitor.attach(times, samples)
+    shown: list[list[np.ndarray]] = [[np.empty(0, np.float32)] * 2 for _ in range(2)]
+    since, resets = 0, 0
+    for rows in [*range(1, 3001, 97), 3001]:
+        times[:rows], samples[:rows, 0] = np.arange(rows) * 1e-3, values[:rows]
+        if rows == 3001:
+            monitor.finish("completed", None, None)
+        document = monitor.live(since)
+        since, resets = document["next"], resets + document["reset"]
+        for j, curve in enumerate(document["figures"][0]["curves"] if document["figures"] else []):
+            for k, axis in enumerate("xy"):
+                added = floats(curve["full"][axis])
+                shown[j][k] = added if document["reset"] else np.concatenate([shown[j][k], added])
+                shown[j][k] = shown[j][k][-document["window_points"]:]
+    assert resets == 1
+    for j, factor in enumerate((1, 2)):
+        x, y = expected_window(times, values * factor, 4, 500)
+        np.testing.assert_array_equal(shown[j][0], x)
+        np.testing.assert_array_equal(shown[j][1], y)
