@@ -2,7 +2,7 @@
 // not yet received) for the rows recorded since; the server sends them as min/max bins and
 // this page keeps the rolling window (the last window_points points of each curve).
 // Asking and drawing are decoupled: replies queue up, and one animation frame draws all that
-// have arrived (plotly.js extendTraces, no new layout); stops when the run has ended.
+// have arrived (the traces' data replaced, no new layout); stops when the run has ended.
 "use strict";
 (() => {
   const PERIOD_MS = 50;
@@ -76,16 +76,21 @@
     body.dataset.drawMsTotal = drawMsTotal.toFixed(1);
   }
 
+  // After drawing, rest as long as the drawing took before the next frame: the page's main
+  // thread draws at most half the time, so a slow machine (where the paced loop needs the
+  // cores) gets fewer updates, each with all the rows that arrived meanwhile.
   function frame() {
     drawing = true;
-    draw().finally(() => {
+    const started = performance.now();
+    draw().finally(() => setTimeout(() => {
       drawing = false;
       if (queue.length) {
+        drawing = true;
         requestAnimationFrame(frame);
       } else if (ended) {
         body.dataset.state = "idle";
       }
-    });
+    }, performance.now() - started));
   }
 
   async function poll() {
