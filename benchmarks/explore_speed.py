@@ -8,7 +8,10 @@
 2. on-time fraction of `fascdf run SCENARIO --realtime 1 --stop-time S` (the pacing summary
    of metrics.json) in three ways, taking turns --repeats times so a busy spell of the shared
    machine falls on all: no --monitor; --monitor and no page; --monitor with the page open in
-   headless Chromium (asking about 20 times a second; the updates it drew are counted).
+   headless Chromium (asking about 20 times a second; the updates it drew, its mean api/live
+   reply and draw times are kept).
+3. the monitor's own Python time per api/live reply, in the benchmark's process on a
+   synthetic 10 kHz record: the whole window against the rows since the last reply.
 
     fascdf build                                      # the compiled blocks: fmus/*C.fmu
     python benchmarks/explore_speed.py [--changes 8] [--repeats 3] [--stop-time 5] [--out FILE]
@@ -106,14 +109,15 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     arguments = ["run", scenario, "--realtime", "1", "--stop-time", str(stop_time), "--quiet", "--no-figures",
                  "--out", str(out)]
     process = child(arguments + (["--monitor", "--monitor-port", "0"] if monitor else []))
-    updates = draw = None
+    updates = draw = reply_total = draw_total = replies = None
     try:
         if driver is not None:
             driver.get(read_url(process.stderr))
         process.wait(timeout=stop_time * 10 + 120)
         if driver is not None:
-            updates, draw = driver.execute_script("return [Number(document.body.dataset.updates || 0), "
-                                                  "Number(document.body.dataset.drawMs || 0)]")
+            updates, draw, reply_total, draw_total, replies = driver.execute_script(
+                "const d = document.body.dataset; return [Number(d.updates || 0), Number(d.drawMs || 0), "
+                "Number(d.replyMsTotal || 0), Number(d.drawMsTotal || 0), Number(d.replies || d.updates || 0)]")
             driver.get("about:blank")
     finally:
         if process.poll() is None:
@@ -124,7 +128,43 @@ def paced_run(driver: Any | None, scenario: str, stop_time: float, monitor: bool
     return {"on_time_fraction": pacing["on_time_fraction"], "late_steps": pacing["late_steps"],
             "overruns": pacing["overruns"], "p99_lateness_s": pacing["p99_lateness_s"],
             "max_lateness_s": pacing["max_lateness_s"], "page_updates": updates, "page_last_draw_ms": draw,
-            "page_updates_per_s": updates / stop_time if updates is not None else None}
+            "page_updates_per_s": updates / stop_time if updates is not None else None,
+            "page_replies": replies, "page_mean_reply_ms": reply_total / replies if replies else None,
+            "page_mean_draw_ms": draw_total / updates if updates else None}
+
+
+def server_reply(scenario: str, replies: int = 200) -> dict[str, Any]:
+    """The monitor's Python time per api/live reply (it competes with the loop for the GIL) and
+    the reply's size, for a 10 kHz run 10 s in, asked 20 times a second: the whole window
+    (what every reply computed before the page kept the window itself; now only a page's
+    first) against the rows since the page's last reply (now every other one)."""
+    import types
+
+    import numpy as np
+
+    from fascdf.explore.monitor import Monitor
+    from fascdf.sim.scenario import load_scenario
+
+    loaded = load_scenario(ROOT / "scenarios" / f"{scenario}.toml")
+    names = sorted({name for spec in loaded.figure_specs for curve in spec["curves"]
+                    for name in re.findall(r"[A-Za-z_]\w*\.[A-Za-z_]\w*", curve["expression"])})
+    steps, rows_per_reply = 300000, 500
+    system = types.SimpleNamespace(scenario=loaded, recorded=names, start_time=0.0, stop_time=30.0, steps=steps)
+    result: dict[str, Any] = {"rows_per_reply": rows_per_reply, "replies": replies}
+    for way in ("whole_window", "rows_since"):
+        times = np.full(steps + 1, np.nan)
+        monitor = Monitor(system)  # type: ignore[arg-type]
+        monitor.attach(times, np.random.default_rng(0).standard_normal((steps + 1, len(names))))
+        since, costs, size = 0, [], 0
+        for k in range(replies):
+            times[:100000 + rows_per_reply * k] = np.arange(100000 + rows_per_reply * k) * 1e-4
+            started = time.perf_counter()
+            document = monitor.live(since if way == "rows_since" else 0)
+            costs.append(time.perf_counter() - started)
+            since, size = document["next"], len(json.dumps(document))
+        result[way] = {"median_ms": 1e3 * statistics.median(costs), "reply_bytes": size}
+    result["ratio"] = result["whole_window"]["median_ms"] / result["rows_since"]["median_ms"]
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     load_before = os.getloadavg()
+    reply = server_reply(args.scenario)
+    print(f"api/live in the run's process: whole window {reply['whole_window']['median_ms']:.2f} ms, "
+          f"{reply['whole_window']['reply_bytes']} bytes; rows since the last reply "
+          f"{reply['rows_since']['median_ms']:.2f} ms, {reply['rows_since']['reply_bytes']} bytes", flush=True)
     driver = start_browser()
     try:
         explore = change_to_plot(driver, args.scenario, args.changes)
@@ -145,11 +189,19 @@ def main(argv: list[str] | None = None) -> int:
             for way in WAYS:
                 runs[way].append(paced_run(driver if way == "monitor_page" else None, args.scenario, args.stop_time,
                                            way != "no_monitor"))
-                print(f"{way}: {runs[way][-1]['on_time_fraction']:.4%} on time", flush=True)
+                run = runs[way][-1]
+                page = (f", page {run['page_updates_per_s']:.1f} updates/s, api/live reply "
+                        f"{run['page_mean_reply_ms']:.1f} ms, draw {run['page_mean_draw_ms']:.1f} ms"
+                        if run["page_updates"] else "")
+                print(f"{way}: {run['on_time_fraction']:.4%} on time{page}", flush=True)
     finally:
         driver.quit()
     on_time = {way: {"runs": runs[way], "median_on_time_fraction":
                      statistics.median(r["on_time_fraction"] for r in runs[way])} for way in WAYS}
+    watched = runs["monitor_page"]
+    page = {"median_updates_per_s": statistics.median(r["page_updates_per_s"] for r in watched),
+            "median_reply_ms": statistics.median(r["page_mean_reply_ms"] or 0.0 for r in watched),
+            "median_draw_ms": statistics.median(r["page_mean_draw_ms"] or 0.0 for r in watched)}
     baseline = on_time["no_monitor"]["median_on_time_fraction"]
     document = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -159,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
                      "stop_time_s": args.stop_time, "realtime": 1.0},
         "change_to_plot": explore,
         "on_time": on_time,
+        "monitor_page": page,
+        "server_reply": reply,
         "on_time_ratio_to_no_monitor": {way: on_time[way]["median_on_time_fraction"] / baseline if baseline else None
                                         for way in WAYS},
     }
