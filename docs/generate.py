@@ -481,8 +481,8 @@ def explore_speed() -> str:
         watched = [r for r in entry["runs"] if r["page_updates_per_s"] is not None]
         rate, reply, draw = (f"{min(r[key] for r in watched):{spec}} to {max(r[key] for r in watched):{spec}}"
                              if watched and all(r.get(key) is not None for r in watched) else ""
-                             for key, spec in (("page_updates_per_s", ".1f"), ("page_mean_reply_ms", ".0f"),
-                                               ("page_mean_draw_ms", ".0f")))
+                             for key, spec in (("page_updates_per_s", ".1f"), ("page_mean_reply_ms", ".1f"),
+                                               ("page_mean_draw_ms", ".1f")))
         ratio = document["on_time_ratio_to_no_monitor"][way]
         lines.append(f"| {label} | {entry['median_on_time_fraction']:.2%} | {ratio:.4f} | {each} | {rate} | "
                      f"{reply}{' ms' if reply else ''} | {draw}{' ms' if draw else ''} |")

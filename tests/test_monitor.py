@@ -127,7 +127,7 @@ def test_the_monitor_page_shows_a_rig_run_advancing(browser: Any, tree: Path, ri
         status, later = wait_for(lambda: (s := shown())[1] > first + 0.2 and s, 60, "the page's time to advance")
         assert status == "running" and later < 60
         assert browser.find_element(By.ID, "scenario").text == "rig_lockstep"
-        assert len(browser.find_elements(By.CSS_SELECTOR, ".figure .main-svg")) >= 6
+        assert len(browser.find_elements(By.CSS_SELECTOR, ".figure canvas")) >= 6
         process.terminate()
         assert process.wait(timeout=60) == 143
     assert wait_for(lambda: shown()[0] == "interrupted", 30, "the page to show the run's end")

@@ -32,7 +32,7 @@ from urllib.parse import parse_qs, quote, unquote, urlsplit
 from fascdf.errors import UserError
 
 STATIC = Path(__file__).resolve().parent / "static"
-OWN_FILES = ("explorer.html", "monitor.html", "explorer.js", "monitor.js", "plots.js", "style.css")
+OWN_FILES = ("explorer.html", "monitor.html", "explorer.js", "monitor.js", "plots.js", "live_plots.js", "style.css")
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".json": "application/json", ".toml": "text/plain; charset=utf-8",
                  ".csv": "text/csv; charset=utf-8", ".png": "image/png", ".svg": "image/svg+xml",

@@ -2,7 +2,7 @@
 // not yet received) for the rows recorded since; the server sends them as min/max bins and
 // this page keeps the rolling window (the last window_points points of each curve).
 // Asking and drawing are decoupled: replies queue up, and one animation frame draws all that
-// have arrived (the traces' data replaced, no new layout); stops when the run has ended.
+// have arrived on canvases (live_plots.js); stops when the run has ended.
 "use strict";
 (() => {
   const PERIOD_MS = 50;
@@ -58,17 +58,16 @@
     const container = document.getElementById("figures");
     const windowPoints = drawn[drawn.length - 1].window_points;
     if (reset >= 0) {
-      await Promise.all(drawn[0].figures.map((figure) => FascdfPlots.draw(
-        FascdfPlots.figureElement(container, figure.file),
-        {...figure, curves: figure.curves.map((curve) => ({...curve, full: {x: "", y: ""}}))}, null)));
+      for (const figure of drawn[0].figures) FascdfLive.reset(FascdfPlots.figureElement(container, figure.file), figure);
     }
     const figures = drawn[0].figures.map((figure, i) => ({
       file: figure.file,
       xs: figure.curves.map((_, j) => concat(drawn.map((live) => FascdfPlots.decode(live.figures[i].curves[j].full.x)))),
       ys: figure.curves.map((_, j) => concat(drawn.map((live) => FascdfPlots.decode(live.figures[i].curves[j].full.y)))),
     }));
-    await Promise.all(figures.filter((figure) => figure.xs.some((x) => x.length)).map((figure) =>
-      FascdfPlots.extend(FascdfPlots.figureElement(container, figure.file), figure.xs, figure.ys, windowPoints)));
+    for (const figure of figures.filter((each) => each.xs.some((x) => x.length))) {
+      FascdfLive.extend(FascdfPlots.figureElement(container, figure.file), figure.xs, figure.ys, windowPoints);
+    }
     const took = performance.now() - started;
     body.dataset.updates = String(++updates);
     body.dataset.drawMs = took.toFixed(1);
