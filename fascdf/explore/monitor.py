@@ -31,7 +31,9 @@ from fascdf.sim.system import System
 WINDOW = 10.0       # seconds of simulated time in the rolling view
 MAX_POINTS = 500    # per curve in the window: the page redraws up to 20 times a second
 DEFAULT_PORT = 8766  # fascdf run --monitor-port
-LINGER = 2.0        # seconds a watched monitor waits for its page to see the run's end
+LINGER = 10.0       # seconds at most a watched monitor waits for its page to see the run's end (a loaded
+                    # machine can hold a page's next request for seconds; it ends as soon as the page has it)
+GONE = 5.0          # ... but a page that has asked nothing for this long is taken as closed
 
 
 def recorded_rows(times: np.ndarray) -> int:
@@ -63,6 +65,7 @@ class Monitor(App):
         self._lock = threading.Lock()
         self.server: Any = None   # its WebServer (fascdf.explore.cli.start_monitor)
         self.watched = False      # a page has asked at least once
+        self.last_asked = 0.0     # perf_counter of the latest request
         self._final_served = threading.Event()
         row_interval = (system.stop_time - system.start_time) / system.steps * system.scenario.record_interval
         window_rows = max(1, math.ceil(window / row_interval - 1e-9))
@@ -89,17 +92,22 @@ class Monitor(App):
             return None
         with self._lock:   # one request computes at a time, however many pages are open
             self.watched = True
+            self.last_asked = clock.perf_counter()
             document = self.live(int(since or 0))
         if document["status"] not in ("initialising", "running"):
             self._final_served.set()
         return 200, document
 
     def close(self, linger: float = LINGER) -> None:
-        """Stop serving; a page that is watching first gets the run's end (up to `linger` seconds)."""
+        """Stop serving; a page that is watching first gets the run's end (up to `linger` seconds, unless it
+        has asked nothing for GONE seconds: closed)."""
         if self.server is None:
             return
-        if self.watched:
-            self._final_served.wait(linger)
+        deadline = clock.perf_counter() + linger
+        while self.watched and not self._final_served.wait(0.05):
+            now = clock.perf_counter()
+            if now > deadline or now - self.last_asked > GONE:
+                break
         self.server.stop()
 
     def live(self, since: int = 0) -> dict[str, Any]:
@@ -121,6 +129,10 @@ class Monitor(App):
             recorded = max(0, recorded - 1)
         if recorded == 0:
             return document
+        if document["status"] == "initialising":
+            # read before the rows: the loop may have attached and stepped since (a busy machine
+            # can hold this thread that long); rows exist only once it runs
+            document["status"] = "running"
         stepping = clock.perf_counter() - (self.stepping_since or self.started)
         steps_done = (recorded - 1) * system.scenario.record_interval
         document.update(time=float(self.times[recorded - 1]), steps_done=steps_done,

@@ -51,23 +51,6 @@ const FascdfPlots = (() => {
     return Plotly.react(element, traces, layout(figure), {displaylogo: false, responsive: true});
   }
 
-  // Append points to the curves of a drawn figure, keeping the last `maxPoints` of each
-  // (the traces' data replaced, the layout left as it is). Not plotly.js extendTraces: with
-  // typed arrays shorter than maxPoints it fails (Invalid typed array length).
-  function extend(element, xs, ys, maxPoints) {
-    const kept = (old, added) => {
-      const length = Math.min(maxPoints, old.length + added.length);
-      const out = new Float32Array(length);
-      const fromOld = length - added.length;
-      if (fromOld > 0) out.set(old.subarray(old.length - fromOld), 0);
-      out.set(fromOld >= 0 ? added : added.subarray(-length), Math.max(0, fromOld));
-      return out;
-    };
-    const x = xs.map((added, j) => kept(element.data[j].x, added));
-    const y = ys.map((added, j) => kept(element.data[j].y, added));
-    return Plotly.restyle(element, {x, y}, xs.map((_, j) => j));
-  }
-
   // The <div> of each figure, made once, in `container`.
   function figureElement(container, file) {
     const id = `figure-${file.replace(/[^A-Za-z0-9_-]/g, "_")}`;
@@ -82,5 +65,5 @@ const FascdfPlots = (() => {
     return element;
   }
 
-  return {decode, draw, extend, figureElement};
+  return {decode, draw, figureElement};
 })();
