@@ -36,6 +36,7 @@
 #include "fmi2FunctionTypes.h"
 #include "fmi3FunctionTypes.h"
 #include "master_loop.h"
+#include "rk4.h"
 #include "transfers.h"
 
 #define ML_EXPORT __attribute__((visibility("default")))
@@ -226,32 +227,17 @@ static int rhs(mc_run_state *r, double t, const double *x, double *dx)
     return 0;
 }
 
-/* One RK4 step of size h from (t, xs) into out: Rk4._step's operations in its order. */
+static int system_rhs(void *r, double t, const double *x, double *dx)
+{
+    return rhs(r, t, x, dx);
+}
+
+/* One RK4 step of size h from (t, xs) into out (rk4.h). */
 static int rk4_step(mc_run_state *r, double t, const double *xs, double h, double *out)
 {
     mc_system *m = r->m;
-    const int32_t n = m->nx;
-    double *k1 = m->work, *k2 = k1 + n, *k3 = k2 + n, *k4 = k3 + n, *stage = k4 + n;
-    const double half = 0.5 * h;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i];
-    if (rhs(r, t, stage, k1))
+    if (ml_rk4_step(system_rhs, r, m->nx, m->work, t, xs, h, out))
         return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + half * k1[i];
-    if (rhs(r, t + half, stage, k2))
-        return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + half * k2[i];
-    if (rhs(r, t + half, stage, k3))
-        return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + h * k3[i];
-    if (rhs(r, t + h, stage, k4))
-        return 1;
-    const double sixth = h / 6.0;
-    for (int32_t i = 0; i < n; i++)
-        out[i] = xs[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     m->rhs_evaluations += 4;
     return 0;
 }

@@ -12,6 +12,7 @@
 #include <stdint.h>
 
 #include "me_component.h"
+#include "rk4.h"
 
 /* integrators.py RK4_ROOT_TOLERANCE */
 #define RK4_ROOT_TOLERANCE 1e-12
@@ -25,31 +26,16 @@ int ml_me_rk4_reset(ml_me *me, double t)
     return 0;
 }
 
-/* One RK4 step of size h from (t, xs) into out; Rk4._step's operations in its order. */
+static int me_rhs(void *me, double t, const double *x, double *dx)
+{
+    return ml_me_rhs(me, t, x, dx);
+}
+
+/* One RK4 step of size h from (t, xs) into out (rk4.h). */
 static int rk4_step(ml_me *me, double t, const double *xs, double h, double *out)
 {
-    const int32_t n = me->nx;
-    double *k1 = me->work, *k2 = k1 + n, *k3 = k2 + n, *k4 = k3 + n, *stage = k4 + n;
-    const double half = 0.5 * h;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i];
-    if (ml_me_rhs(me, t, stage, k1))
+    if (ml_rk4_step(me_rhs, me, me->nx, me->work, t, xs, h, out))
         return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + half * k1[i];
-    if (ml_me_rhs(me, t + half, stage, k2))
-        return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + half * k2[i];
-    if (ml_me_rhs(me, t + half, stage, k3))
-        return 1;
-    for (int32_t i = 0; i < n; i++)
-        stage[i] = xs[i] + h * k3[i];
-    if (ml_me_rhs(me, t + h, stage, k4))
-        return 1;
-    const double sixth = h / 6.0;
-    for (int32_t i = 0; i < n; i++)
-        out[i] = xs[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     me->rhs_evaluations += 4;
     return 0;
 }
