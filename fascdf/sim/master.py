@@ -299,25 +299,19 @@ def _run_native(system: System, plans: list[ComponentPlan], current: list[float]
     """The step loop in C (fascdf.sim.native_loop), in chunks of progress_every steps: between
     chunks Python reports progress and notices Ctrl-C (the C loop also checks the stop flag
     before every step, which a Python FMU's own code may have set meanwhile)."""
-    from fascdf.sim.native_loop import DONE, NativeLoop
+    from fascdf.sim.native_loop import DONE, NativeLoop, chunks
 
     h, start, steps = system.step, system.start_time, system.steps
     period = h / realtime if realtime else 0.0
     native = NativeLoop(plans, current, bounds, recording, state.rows, start, h, stop_request.flag, period, steps)
-    chunk = progress_every if progress_every > 0 else 2000
     try:
-        k = 0
-        while k < steps:
-            if stop_request.requested:
-                raise KeyboardInterrupt
-            end = min(steps, (k // chunk + 1) * chunk)
+        for k, end in chunks(steps, progress_every, stop_request):
             outcome = native.run(k, end)
             state.steps_done, state.rows = outcome.steps_done, native.rows
             if outcome.code != DONE:
                 _raise_outcome(system, native, outcome, start, h)
             if progress is not None and state.steps_done % progress_every == 0:
                 progress(state.steps_done, steps)
-            k = end
     finally:
         native.finish()
         if realtime:

@@ -172,18 +172,14 @@ def run_native_continuous(system: System, plans: list[ComponentPlan], current: l
                           realtime: float | None, *, check_outputs: Callable[..., None],
                           messages: Callable[[FmiCallError], str]) -> dict[str, Any]:
     """run_continuous (fascdf.sim.continuous) in C: the same signature, statistics and failures."""
-    from fascdf.sim.native_loop import BOUND, DONE, NON_FINITE, STATUS, STOPPED, TERMINATED
+    from fascdf.sim.native_loop import BOUND, DONE, NON_FINITE, STATUS, STOPPED, TERMINATED, chunks
 
     native = NativeContinuous(system, plans, current, bounds, recording, state.rows, stop_request.flag)
     settings = system.continuous_solver
     assert settings is not None
-    steps, chunk = system.steps, progress_every if progress_every > 0 else 2000
+    steps = system.steps
     try:
-        k = 0
-        while k < steps:
-            if stop_request.requested:
-                raise KeyboardInterrupt
-            end = min(steps, (k // chunk + 1) * chunk)
+        for k, end in chunks(steps, progress_every, stop_request):
             outcome = native.run(k, end)
             state.steps_done, state.rows = outcome.steps_done, native.loop.rows
             if outcome.code == STOPPED:
@@ -209,7 +205,6 @@ def run_native_continuous(system: System, plans: list[ComponentPlan], current: l
                                    f"{outcome.steps_done} (a bug in fascdf)")
             if progress is not None and state.steps_done % progress_every == 0:
                 progress(state.steps_done, steps)
-            k = end
     finally:
         native.loop.finish()
         statistics = {"solver": settings.solver, "rtol": settings.rtol, "atol": settings.atol,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -76,6 +77,21 @@ _LIBRARY: list[Any] = []
 #: compiled run fills it with the time per step of each component's calls (set, doStep,
 #: get) and of whole steps, measured in C with the time stamp counter. None: no profiling.
 PROFILE: dict[str, Any] | None = None
+
+
+def chunks(steps: int, progress_every: int, stop_request: Any) -> Iterator[tuple[int, int]]:
+    """(first, end) of each chunk a compiled loop runs: up to the next multiple of progress_every
+    steps (2000 without progress reports), so that Python reports progress and notices Ctrl-C
+    between chunks (KeyboardInterrupt when stop_request was set; the C loop also checks its flag
+    before every step)."""
+    chunk = progress_every if progress_every > 0 else 2000
+    k = 0
+    while k < steps:
+        if stop_request.requested:
+            raise KeyboardInterrupt
+        end = min(steps, (k // chunk + 1) * chunk)
+        yield k, end
+        k = end
 
 
 def load_library() -> Any:
