@@ -38,6 +38,21 @@ LONG_FIRST = ("test_compiled_fmus", "test_benchmark_scripts", "paper_runs", "tes
 
 
 @pytest.hookimpl(tryfirst=True)
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the master's loop library once, before xdist starts its workers (in the controller,
+    or in the only process): with a cold cache the two workers otherwise compiled it at the same
+    time, and test_native_loop's runs then failed in 3 of 4 cold-cache trials (its ToyInterrupt
+    FMU could not be loaded); a warm cache never failed."""
+    if hasattr(session.config, "workerinput"):
+        return
+    from fascdf.sim.loop_library import LoopLibraryUnavailable, library_path
+
+    try:
+        library_path()
+    except LoopLibraryUnavailable:
+        pass   # no compiler here: the tests that need the library say so themselves
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Every test without an xdist group gets its module's; the longest groups go first."""
     for item in items:
