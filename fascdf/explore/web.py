@@ -77,7 +77,10 @@ def is_loopback(host: str) -> bool:
 
 
 class WebServer(ThreadingHTTPServer):
-    daemon_threads = True
+    # stop() finishes the replies in flight (server_close joins their threads): the monitor's last
+    # reply, the run's end, was cut off when the run's process exited right after stopping
+    daemon_threads = False
+    block_on_close = True
     allow_reuse_address = True
 
     def __init__(self, app: App, host: str, port: int, token: str | None) -> None:
@@ -106,6 +109,7 @@ class Handler(BaseHTTPRequestHandler):
     server: WebServer
     server_version = "fascdf"
     sys_version = ""
+    timeout = 10.0   # a client that sends nothing cannot hold stop() (it joins the handlers) longer
 
     def log_message(self, format: str, *args: Any) -> None:   # quiet: the console is the run's
         pass
